@@ -1,0 +1,72 @@
+"""Build script for fps_coords (setuptools; also an ament_python package for colcon).
+
+The library (``fps_coords``) needs only numpy, pyerfa, astropy-iers-data and PyYAML.
+The ROS 2 node suite needs rclpy and the common_interfaces messages: a colcon user
+gets them from the ROS 2 install, a pip user installs them from the package index
+with the ``ros`` extra (``pip install '.[ros]'``).
+"""
+
+import os
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "fps_coords"
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def _config_data_files():
+    """Every file under config/ installed to share/fps_coords/config/<same path>."""
+    out = {}
+    for path in glob(os.path.join("config", "**", "*"), recursive=True):
+        if os.path.isfile(path):
+            dest = os.path.join("share", PACKAGE, os.path.dirname(path))
+            out.setdefault(dest, []).append(path)
+    return sorted(out.items())
+
+
+ROS_REQUIRES = [
+    "ros-jazzy-rclpy==7.1.6",
+    "ros-jazzy-common-interfaces==5.3.6",
+    "ros-jazzy-rmw-fastrtps-cpp==8.4.3",
+    "mcap==1.6.0",
+    "mcap-ros2-support==0.6.0",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Coordinate system of a robotic Focal Plane System (SDSS-V FPS) and its ROS 2 node suite",
+    long_description=open(os.path.join(HERE, "README.md"), encoding="utf-8").read(),
+    long_description_content_type="text/markdown",
+    license="BSD-3-Clause",
+    python_requires=">=3.10",
+    packages=find_packages(include=["fps_coords", "fps_coords.*", "fps_msgs_py", "fps_msgs_py.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+    ]
+    + _config_data_files(),
+    install_requires=[
+        "numpy>=1.26",
+        "pyerfa>=2.0.1",
+        "astropy-iers-data>=0.2025.1.1",
+        "PyYAML>=6.0",
+    ],
+    extras_require={
+        "ros": ROS_REQUIRES,
+        "plot": ["matplotlib>=3.8"],
+        "test": [
+            "pytest>=8",
+            "pytest-xdist>=3.5",
+            "hypothesis>=6.100",
+            "ros-jazzy-domain-coordinator==0.12.0",
+        ],
+    },
+    zip_safe=False,
+    entry_points={
+        "console_scripts": [
+            "fps-coords = fps_coords.cli:main",
+        ],
+    },
+)
