@@ -1,0 +1,50 @@
+"""Wok <-> tangent (x, y mm): paper Sec. 6, Eq. 16.
+
+Each robot and each guide camera has its own tangent frame: origin (x_b, y_b) at the centre of
+the robot's workspace (its alpha axis) or of the GFA chip, axes x_hat, y_hat (unit vectors in
+wok coordinates; for robots x_hat points along alpha = 0, ~[0, -1]; for GFAs along the CCD
+rows). ``offset`` is a measured displacement (dx, dy, mm) of the element in its own tangent
+frame (the robot table's ``dx``, ``dy``; zero for GFAs): subtracted after the rotation going
+wok -> tangent and added back going tangent -> wok.
+
+``origin``, ``x_hat``, ``y_hat`` and ``offset`` are (2,) or (N, 2) and broadcast against the
+points (N,). The wok is flat ("flatNominal" metrology: z_hat = [0, 0, 1] everywhere), so the
+transform is planar.
+"""
+
+import numpy as np
+
+from ._arrays import broadcast, finite, squeeze0, vec2
+
+
+def _frame(origin, x_hat, y_hat, offset):
+    o, xh, yh, off = (vec2(n, v) for n, v in
+                      (("origin", origin), ("x_hat", x_hat), ("y_hat", y_hat), ("offset", offset)))
+    return o[..., 0], o[..., 1], xh[..., 0], xh[..., 1], yh[..., 0], yh[..., 1], off[..., 0], off[..., 1]
+
+
+def wok_to_tangent(x, y, *, origin, x_hat, y_hat, offset=(0.0, 0.0)):
+    """Wok (x, y mm) -> tangent (x, y mm, ok): rotate (x - x_b) onto (x_hat, y_hat), minus offset."""
+    ox, oy, xx, xy, yx, yy, dx, dy = _frame(origin, x_hat, y_hat, offset)
+    x, y = broadcast(x=x, y=y)
+    ux, uy = x - ox, y - oy
+    xt = xx * ux + xy * uy - dx
+    yt = yx * ux + yy * uy - dy
+    xt, yt = np.broadcast_arrays(xt, yt)
+    return squeeze0(xt, yt, finite(xt, yt))
+
+
+def tangent_to_wok(x, y, *, origin, x_hat, y_hat, offset=(0.0, 0.0)):
+    """Tangent (x, y mm) -> wok (x, y mm, ok); the inverse of :func:`wok_to_tangent`.
+
+    Uses the inverse of the [x_hat; y_hat] matrix, so measured axes that are not exactly
+    orthonormal still round-trip exactly.
+    """
+    ox, oy, xx, xy, yx, yy, dx, dy = _frame(origin, x_hat, y_hat, offset)
+    x, y = broadcast(x=x, y=y)
+    a, b = x + dx, y + dy
+    det = xx * yy - xy * yx
+    xw = (yy * a - xy * b) / det + ox
+    yw = (-yx * a + xx * b) / det + oy
+    xw, yw = np.broadcast_arrays(xw, yw)
+    return squeeze0(xw, yw, finite(xw, yw))
