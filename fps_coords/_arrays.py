@@ -26,6 +26,15 @@ def broadcast(**arrays):
     return out
 
 
+def broadcast_shape(**arrays):
+    """The broadcast shape of the named arrays, or an InputError naming their shapes."""
+    try:
+        return np.broadcast_shapes(*(np.shape(v) for v in arrays.values()))
+    except ValueError:
+        shapes = ", ".join(f"{n}{np.shape(v)}" for n, v in arrays.items())
+        raise InputError(f"arguments do not broadcast together: {shapes}") from None
+
+
 def vec2(name, value):
     """A (2,) or (N, 2) float array (broadcasts as (..., 2)); InputError on another shape."""
     arr = as_float(name, value)

@@ -53,7 +53,9 @@ def observed_to_field(alt, az, *, boresight_alt, boresight_az, parallactic_angle
     phi_t = np.pi / 2.0 - alt * D2R  # Eq. 9
     v = np.stack([np.cos(theta_t) * np.sin(phi_t), np.sin(theta_t) * np.sin(phi_t), np.cos(phi_t)], -1)  # Eq. 10
     vp = _apply(m, v)  # Eq. 11
-    phi = np.arccos(np.clip(vp[..., 2], -1.0, 1.0)) * R2D  # Eq. 12
+    # Eq. 12 as atan2(|(x', y')|, z'): the same angle as arccos(z'), without arccos's loss of
+    # precision near the boresight (1e-8 deg at phi ~ 0).
+    phi = np.arctan2(np.hypot(vp[..., 0], vp[..., 1]), vp[..., 2]) * R2D
     theta = wrap360(np.arctan2(vp[..., 1], vp[..., 0]) * R2D)
     ok = finite(phi, theta)
     return squeeze0(phi, theta, ok)
@@ -66,7 +68,7 @@ def field_to_observed(phi, theta, *, boresight_alt, boresight_az, parallactic_an
     p, t = phi * D2R, theta * D2R
     vp = np.stack([np.cos(t) * np.sin(p), np.sin(t) * np.sin(p), np.cos(p)], -1)
     v = _apply(np.swapaxes(m, -1, -2), vp)
-    alt = 90.0 - np.arccos(np.clip(v[..., 2], -1.0, 1.0)) * R2D
+    alt = np.arctan2(v[..., 2], np.hypot(v[..., 0], v[..., 1])) * R2D
     az = wrap360(-np.arctan2(v[..., 1], v[..., 0]) * R2D)
     ok = finite(alt, az)
     return squeeze0(alt, az, ok)

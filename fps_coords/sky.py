@@ -23,7 +23,7 @@ from collections import namedtuple
 import erfa
 import numpy as np
 
-from ._arrays import broadcast, finite, scalar, squeeze0, wrap360
+from ._arrays import broadcast, broadcast_shape, finite, scalar, squeeze0, wrap360
 from .errors import InputError
 from .iers import earth_orientation
 from .sites import get_site
@@ -206,7 +206,7 @@ def icrs_to_observed(ra, dec, *, site, time, wavelength, pmra=0.0, pmdec=0.0, pa
     See the module docstring for units of every keyword.
     """
     ctx_kw = _context_keys(locals())
-    shape = np.broadcast_shapes(np.shape(ra), np.shape(dec))
+    shape = broadcast_shape(ra=ra, dec=dec)
     groups = group_wavelengths(wavelength, shape)
     motion = dict(pmra=pmra, pmdec=pmdec, parallax=parallax, radial_velocity=radial_velocity, epoch=epoch)
     if len(groups) == 1:
@@ -223,7 +223,7 @@ def observed_to_icrs(alt, az, *, site, time, wavelength, pmra=0.0, pmdec=0.0, pa
     With proper motion / parallax given, returns the catalogue position at ``epoch``.
     """
     ctx_kw = _context_keys(locals())
-    shape = np.broadcast_shapes(np.shape(alt), np.shape(az))
+    shape = broadcast_shape(alt=alt, az=az)
     groups = group_wavelengths(wavelength, shape)
     motion = dict(pmra=pmra, pmdec=pmdec, parallax=parallax, radial_velocity=radial_velocity, epoch=epoch)
     if len(groups) == 1:
