@@ -159,7 +159,7 @@ class RobotTable:
             ids = arr.ravel()
             out = np.fromiter((self._by_id.get(int(r), -1) for r in ids), np.int64, len(ids))
             if (out < 0).any():
-                bad = ids[np.argmax(out < 0)]
+                bad = ids[np.argmax(out < 0)].item()
                 raise ConfigurationError(f"unknown robot {bad!r} (not a positioner id of this wok)")
             return out.reshape(arr.shape)
         flat = arr.ravel()

@@ -22,7 +22,7 @@ guide          x_guide, y_guide
 
 Frames at or beyond ``tangent`` need the element: a ``positioner_id`` or ``hole_id`` column (or
 ``--robot``) for robots, a ``gfa_id`` column (or ``--gfa``) for guide cameras. The fibre comes
-from a ``fiber`` column (boss / apogee / metrology) or ``--fiber``. Every input column is copied
+from a ``fiber`` or ``fiber_type`` column (boss / apogee / metrology) or ``--fiber``. Every input column is copied
 to the output; the output frame's columns follow, then ``ok`` (and with ``--stages`` every frame
 passed through with its own ``ok_<frame>``). Exit code 2 and a message naming the column / row
 on bad input.
@@ -119,7 +119,8 @@ def convert(args):
         kw["robot"] = _numeric(cols, "positioner_id", args.input).astype(int)
     elif "hole_id" in cols:
         kw["robot"] = np.array(cols["hole_id"], dtype=object)
-    fiber = np.array(cols["fiber"]) if "fiber" in cols and args.fiber is None else (args.fiber or "boss")
+    fiber_col = next((c for c in ("fiber", "fiber_type") if c in cols), None)
+    fiber = np.array(cols[fiber_col]) if fiber_col and args.fiber is None else (args.fiber or "boss")
     obs = None
     if args.field_ra is not None or args.field_dec is not None:
         if args.field_ra is None or args.field_dec is None or args.time is None:
@@ -157,6 +158,23 @@ def convert(args):
     return 0
 
 
+def design(args):
+    from .design import generate_design, write_design
+
+    inst = Instrument(args.site, config=args.config)
+    obs = inst.observation(ra=args.field_ra, dec=args.field_dec, position_angle=args.position_angle, time=args.time)
+    if obs.boresight.alt <= 0:
+        raise CliError(f"field ({args.field_ra}, {args.field_dec}) is below the horizon at {args.time} "
+                       f"(alt {obs.boresight.alt:.1f} deg)")
+    targets, guide = generate_design(inst, obs, seed=args.seed, fill=args.fill)
+    path = write_design(args.output, args.name, site=inst.site.name, field_id=args.field_id, design_id=args.design_id,
+                        ra=args.field_ra, dec=args.field_dec, position_angle=args.position_angle, time=args.time,
+                        targets=targets, guide_stars=guide)
+    print(f"fps-coords: design {args.name}: {len(targets)} targets, {len(guide)} guide stars; wrote {path}",
+          file=sys.stderr)
+    return 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="fps-coords", description=__doc__.split("\n\n")[0])
     p.add_argument("--version", action="version", version=f"fps_coords {__version__}")
@@ -182,6 +200,20 @@ def build_parser():
     c.add_argument("--config", help="configuration folder (default: the shipped config/)")
     c.add_argument("--stages", action="store_true", help="write every intermediate frame too")
     c.set_defaults(func=convert)
+    d = sub.add_parser("design", help="generate a design (targets in patrol zones, guide stars on the GFAs)")
+    d.add_argument("--site", required=True, help="APO or LCO")
+    d.add_argument("--field-ra", type=float, required=True, help="field centre RA, deg ICRS")
+    d.add_argument("--field-dec", type=float, required=True, help="field centre Dec, deg ICRS")
+    d.add_argument("--position-angle", type=float, default=0.0, help="deg")
+    d.add_argument("--time", required=True, help="UTC time the design is made for")
+    d.add_argument("--field-id", type=int, default=1)
+    d.add_argument("--design-id", type=int, default=1)
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--fill", type=float, default=1.0, help="fraction of robots given a target")
+    d.add_argument("--name", default="design", help="file name stem")
+    d.add_argument("--config", help="configuration folder")
+    d.add_argument("-o", "--output", default=".", help="output folder")
+    d.set_defaults(func=design)
     return p
 
 

@@ -84,3 +84,87 @@ def generate_design(instrument, observation, *, seed=0, fill=1.0, apogee_fractio
     g["magnitude"] = rng.uniform(12.0, 17.0, len(g))
     g["gfa_id"] = gids[gok]
     return t, g
+
+
+# ------------------------------------------------------------------------- files
+_CSV_FORMATS = {"i": "{:d}", "u": "{:d}", "f": "{!r}", "U": "{}"}
+
+
+def write_table(path, arr):
+    """Write a structured array as CSV (header = field names; floats with full precision)."""
+    names = arr.dtype.names
+    fmts = [_CSV_FORMATS[arr.dtype[n].kind] for n in names]
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(",".join(names) + "\n")
+        for row in arr.tolist():
+            fh.write(",".join(f.format(float(v) if f == "{!r}" else v) for f, v in zip(fmts, row)) + "\n")
+
+
+def read_table(path, dtype):
+    """Read a CSV written by write_table into a structured array of ``dtype``.
+
+    Raises ConfigurationError naming the file, line and column on a missing column or bad value.
+    """
+    from .calibration import read_table as _read
+    from .errors import CalibrationError, ConfigurationError
+
+    try:
+        cols = _read(path, list(dtype.names))
+    except CalibrationError as exc:
+        raise ConfigurationError(str(exc)) from None
+    n = len(cols[dtype.names[0]])
+    out = np.zeros(n, dtype)
+    for name in dtype.names:
+        kind = dtype[name].kind
+        for i, v in enumerate(cols[name]):
+            try:
+                out[name][i] = v if kind == "U" else (int(v) if kind in "iu" else float(v))
+            except ValueError:
+                raise ConfigurationError(f"{path}: line {i + 2}, column {name!r}: bad value {v!r}") from None
+    return out
+
+
+def write_design(folder, name, *, site, field_id, design_id, ra, dec, position_angle, time, targets, guide_stars):
+    """Write ``<name>.yaml`` (the field) and ``<name>_targets.csv`` / ``<name>_guide.csv`` into ``folder``."""
+    import os
+
+    import yaml
+
+    os.makedirs(folder, exist_ok=True)
+    doc = dict(site=site, field_id=int(field_id), design_id=int(design_id), ra=float(ra), dec=float(dec),
+               position_angle=float(position_angle), time=str(time), targets=f"{name}_targets.csv",
+               guide_stars=f"{name}_guide.csv")
+    with open(os.path.join(folder, f"{name}.yaml"), "w", encoding="utf-8") as fh:
+        yaml.safe_dump(doc, fh, sort_keys=False)
+    write_table(os.path.join(folder, doc["targets"]), targets)
+    write_table(os.path.join(folder, doc["guide_stars"]), guide_stars)
+    return os.path.join(folder, f"{name}.yaml")
+
+
+def read_design(path):
+    """Read a design YAML (and its two tables) -> (field dict, targets, guide_stars).
+
+    Raises ConfigurationError naming the file and the key / column that is missing or bad.
+    """
+    import os
+
+    import yaml
+
+    from .errors import ConfigurationError
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh)
+    except OSError as exc:
+        raise ConfigurationError(f"design file {path!r}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigurationError(f"design file {path!r} is not valid YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise ConfigurationError(f"design file {path!r} must be a mapping")
+    for key in ("site", "field_id", "design_id", "ra", "dec", "position_angle", "targets", "guide_stars"):
+        if key not in doc:
+            raise ConfigurationError(f"design file {path!r} has no key {key!r}")
+    base = os.path.dirname(os.path.abspath(path))
+    targets = read_table(os.path.join(base, doc["targets"]), TARGET_DTYPE)
+    guide = read_table(os.path.join(base, doc["guide_stars"]), GUIDE_DTYPE)
+    return doc, targets, guide

@@ -1,0 +1,9 @@
+site: APO
+field_id: 1
+design_id: 1
+ra: 35.0
+dec: 20.0
+position_angle: 12.0
+time: '2026-12-14T04:00:00'
+targets: apo_example_targets.csv
+guide_stars: apo_example_guide.csv
