@@ -42,6 +42,7 @@ setup(
     license="BSD-3-Clause",
     python_requires=">=3.10",
     packages=find_packages(include=["fps_coords", "fps_coords.*", "fps_msgs_py", "fps_msgs_py.*"]),
+    package_data={"fps_msgs_py": ["*.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
