@@ -192,10 +192,6 @@ class AstrometryContext:
         return Boresight(float(place.alt), float(place.az), float(q), float(place.hour_angle), float(place.dec))
 
 
-def _context_keys(kw):
-    return {k: kw[k] for k in ("temperature", "pressure", "humidity", "dut1", "polar_motion")}
-
-
 def icrs_to_observed(ra, dec, *, site, time, wavelength, pmra=0.0, pmdec=0.0, parallax=0.0, radial_velocity=0.0,
                      epoch=2000.0, temperature=None, pressure=None, humidity=None, dut1=None, polar_motion=None):
     """ICRS (ra, dec deg) -> observed (alt, az deg, ok).
@@ -205,15 +201,7 @@ def icrs_to_observed(ra, dec, *, site, time, wavelength, pmra=0.0, pmdec=0.0, pa
     and for points below the horizon (alt <= 0, where the refraction model does not apply).
     See the module docstring for units of every keyword.
     """
-    ctx_kw = _context_keys(locals())
-    shape = broadcast_shape(ra=ra, dec=dec)
-    groups = group_wavelengths(wavelength, shape)
-    motion = dict(pmra=pmra, pmdec=pmdec, parallax=parallax, radial_velocity=radial_velocity, epoch=epoch)
-    if len(groups) == 1:
-        ctx = AstrometryContext(site=site, time=time, wavelength=next(iter(groups)), **ctx_kw)
-        p = ctx.to_observed(ra, dec, **motion)
-        return p.alt, p.az, p.ok
-    return _per_wavelength(_observed_triplet, groups, shape, site, time, ctx_kw, ra, dec, motion)
+    return _apply(_observed_triplet, ra, dec, **locals())
 
 
 def observed_to_icrs(alt, az, *, site, time, wavelength, pmra=0.0, pmdec=0.0, parallax=0.0, radial_velocity=0.0,
@@ -222,14 +210,7 @@ def observed_to_icrs(alt, az, *, site, time, wavelength, pmra=0.0, pmdec=0.0, pa
 
     With proper motion / parallax given, returns the catalogue position at ``epoch``.
     """
-    ctx_kw = _context_keys(locals())
-    shape = broadcast_shape(alt=alt, az=az)
-    groups = group_wavelengths(wavelength, shape)
-    motion = dict(pmra=pmra, pmdec=pmdec, parallax=parallax, radial_velocity=radial_velocity, epoch=epoch)
-    if len(groups) == 1:
-        ctx = AstrometryContext(site=site, time=time, wavelength=next(iter(groups)), **ctx_kw)
-        return ctx.to_icrs(alt, az, **motion)
-    return _per_wavelength(AstrometryContext.to_icrs, groups, shape, site, time, ctx_kw, alt, az, motion)
+    return _apply(AstrometryContext.to_icrs, alt, az, **locals())
 
 
 def _observed_triplet(ctx, ra, dec, **motion):
@@ -237,7 +218,16 @@ def _observed_triplet(ctx, ra, dec, **motion):
     return place.alt, place.az, place.ok
 
 
-def _per_wavelength(fn, groups, shape, site, time, ctx_kw, a, b, motion):
+def _apply(fn, a, b, *, site, time, wavelength, pmra, pmdec, parallax, radial_velocity, epoch, temperature, pressure,
+           humidity, dut1, polar_motion, **_coords):
+    """Run ``fn(context, a, b, **motion)`` with one AstrometryContext per distinct wavelength."""
+    ctx_kw = dict(site=site, time=time, temperature=temperature, pressure=pressure, humidity=humidity, dut1=dut1,
+                  polar_motion=polar_motion)
+    motion = dict(pmra=pmra, pmdec=pmdec, parallax=parallax, radial_velocity=radial_velocity, epoch=epoch)
+    shape = broadcast_shape(a=a, b=b, **motion)
+    groups = group_wavelengths(wavelength, shape)
+    if len(groups) == 1:
+        return fn(AstrometryContext(wavelength=next(iter(groups)), **ctx_kw), a, b, **motion)
     a = np.broadcast_to(np.asarray(a, float), shape)
     b = np.broadcast_to(np.asarray(b, float), shape)
     motion = {k: np.broadcast_to(np.asarray(v, float), shape) for k, v in motion.items()}
@@ -245,9 +235,8 @@ def _per_wavelength(fn, groups, shape, site, time, ctx_kw, a, b, motion):
     out2 = np.full(shape, np.nan)
     ok = np.zeros(shape, bool)
     for wl, mask in groups.items():
-        ctx = AstrometryContext(site=site, time=time, wavelength=wl, **ctx_kw)
-        r1, r2, rok = fn(ctx, a[mask], b[mask], **{k: v[mask] for k, v in motion.items()})
-        out1[mask], out2[mask], ok[mask] = r1, r2, rok
+        ctx = AstrometryContext(wavelength=wl, **ctx_kw)
+        out1[mask], out2[mask], ok[mask] = fn(ctx, a[mask], b[mask], **{k: v[mask] for k, v in motion.items()})
     return out1, out2, ok
 
 
