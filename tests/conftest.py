@@ -1,0 +1,52 @@
+"""Test-session set-up shared by the library tests and the ROS tests.
+
+Runs once in the pytest controller and once in every xdist worker, before any
+test module is imported (so before any ``rclpy.init()``):
+
+- ROS environment defaults of the project (``fps_msgs_py.env``): discovery stays
+  on this machine, fast Fast DDS announcements;
+- ``ROS_LOG_DIR`` in a temporary directory (removed at the end), so runs do not
+  fill ``~/.ros/log``;
+- a ``ROS_DOMAIN_ID`` claimed for this process alone with domain_coordinator,
+  so concurrent runs (and the workers of one run) never see each other's topics.
+  Skipped where domain_coordinator is not installed (library-only installs,
+  where the ROS tests skip anyway) or where the user chose ROS_DOMAIN_ID.
+
+Nothing here imports rclpy: the library tests must run without ROS.
+"""
+
+import os
+import shutil
+import tempfile
+
+from fps_msgs_py.env import configure_ros_environment
+
+try:
+    import domain_coordinator
+except ModuleNotFoundError:
+    domain_coordinator = None
+
+_claim = None
+_log_dir = None
+
+
+def pytest_configure(config):
+    global _claim, _log_dir
+    configure_ros_environment()
+    if "ROS_LOG_DIR" not in os.environ:
+        _log_dir = tempfile.mkdtemp(prefix="fps-roslog-")
+        os.environ["ROS_LOG_DIR"] = _log_dir
+    if domain_coordinator is not None and "ROS_DOMAIN_ID" not in os.environ:
+        # Holds TCP port 32768 + id bound until the session ends.
+        _claim = domain_coordinator.domain_id()
+        os.environ["ROS_DOMAIN_ID"] = str(_claim.__enter__())
+
+
+def pytest_unconfigure(config):
+    global _claim, _log_dir
+    if _claim is not None:
+        _claim.__exit__(None, None, None)
+        _claim = None
+    if _log_dir is not None:
+        shutil.rmtree(_log_dir, ignore_errors=True)
+        _log_dir = None
