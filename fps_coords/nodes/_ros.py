@@ -1,0 +1,100 @@
+"""Shared rclpy plumbing of the fps_coords nodes: parameters with validation, problems
+reported once (log) and as /diagnostics, and the Jazzy-safe ``main``."""
+
+import math
+import sys
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from fps_msgs_py import configure_ros_environment
+from fps_msgs_py.diagnostics import Level, diagnostic_array, diagnostic_status
+from fps_msgs_py.stamps import stamp_to_ns
+from fps_msgs_py.topics import DIAGNOSTICS
+
+
+def finite(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def positive(v):
+    return finite(v) and v > 0
+
+
+def non_negative(v):
+    return finite(v) and v >= 0
+
+
+class FPSNode(Node):
+    """A node with validated parameters and once-per-problem reporting.
+
+    ``declare(name, default, check, description)``: ``check(value) -> bool`` is run by the
+    on-set callback, which vetoes a bad value with a reason naming the parameter and the value.
+    ``problem(key, message)`` logs the first occurrence of ``key`` (until ``resolve(key)``) and
+    publishes a /diagnostics status every time.
+    """
+
+    def __init__(self, name, **kwargs):
+        super().__init__(name, **kwargs)
+        self._checks = {}
+        self._reported = set()
+        self.diagnostics_pub = self.create_publisher(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, DIAGNOSTICS.qos)
+        self.add_on_set_parameters_callback(self._on_set)
+
+    def declare(self, name, default, check=None, description=""):
+        self._checks[name] = check
+        value = self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+        if check is not None and not check(value):
+            raise ValueError(f"{self.get_name()}: parameter {name}={value!r} is invalid ({description})")
+        return value
+
+    def param(self, name):
+        return self.get_parameter(name).value
+
+    def _on_set(self, params):
+        for p in params:
+            check = self._checks.get(p.name)
+            if check is not None and not check(p.value):
+                return SetParametersResult(successful=False, reason=f"{p.name}={p.value!r} is invalid")
+        return SetParametersResult(successful=True)
+
+    def now_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    def problem(self, key, message, level=Level.WARN, values=None, stamp_ns=None):
+        if key not in self._reported:
+            self._reported.add(key)
+            (self.get_logger().error if level == Level.ERROR else self.get_logger().warning)(message)
+        self.publish_status(diagnostic_status(level, f"{self.get_name()}: {key}", message, values), stamp_ns)
+
+    def resolve(self, key):
+        self._reported.discard(key)
+
+    def publish_status(self, status, stamp_ns=None):
+        stamp = self.now_ns() if stamp_ns is None else stamp_ns
+        self.diagnostics_pub.publish(diagnostic_array([status], max(int(stamp), 0)))
+
+
+def header_ns(msg):
+    return stamp_to_ns(msg.header.stamp)
+
+
+def run(node_class, args=None):
+    """The Jazzy-safe main: init, spin, quiet on Ctrl-C / SIGTERM / shutdown races, always clean up."""
+    configure_ros_environment()
+    rclpy.init(args=sys.argv if args is None else args)
+    node = None
+    try:
+        node = node_class()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

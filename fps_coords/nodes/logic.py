@@ -1,0 +1,358 @@
+"""Plain logic of the fps_coords nodes: numpy + fps_coords only, never rclpy.
+
+Every class here is what one node computes; the rclpy adapters in this package
+(:mod:`fps_coords.nodes.pointing`, ``field``, ``robot``, ``guider``, ``camera``,
+``design``) only turn messages into the arrays these classes take and back.
+Record arrays use the column names of :mod:`fps_msgs_py.topics` (degrees, mm,
+pixels); times are integer nanoseconds since the Unix epoch (ROS time, UTC).
+"""
+
+import math
+
+import numpy as np
+
+from fps_msgs_py.flags import BoresightFlags, FiberType, RobotFlags, WokTargetFlags
+
+from ..errors import InputError
+from ..instrument import Instrument
+from ..sites import get_site
+from ..sky import Boresight, boresight
+from ..times import unix_ns_to_jd, utc_jd, jd_to_unix_ns
+
+NS = 1_000_000_000
+FIBER_NAMES = {int(FiberType.BOSS): "boss", int(FiberType.APOGEE): "apogee", int(FiberType.METROLOGY): "metrology"}
+FIBER_CODES = {v: k for k, v in FIBER_NAMES.items()}
+
+
+def wrap180(deg):
+    """Angles wrapped to [-180, 180) degrees."""
+    return np.mod(np.asarray(deg, float) + 180.0, 360.0) - 180.0
+
+
+# --------------------------------------------------------------------------- design
+
+
+def design_columns(path):
+    """Read a design file -> (field, targets, guide_stars) as column dicts of the contract's
+    FIELD / TARGETS / GUIDE_STARS schemas (fiber_type as FiberType codes, site as site code)."""
+    from ..design import read_design
+
+    doc, targets, guide = read_design(path)
+    site = get_site(doc["site"])
+    time = doc.get("time")
+    jd = sum(utc_jd(time)) if time is not None else float("nan")
+    field = dict(field_id=int(doc["field_id"]), design_id=int(doc["design_id"]), site_code=site.code,
+                 ra=float(doc["ra"]), dec=float(doc["dec"]), position_angle=float(doc["position_angle"]),
+                 jd_start=jd)
+    try:
+        fiber = np.array([FIBER_CODES[str(f).strip().lower()] for f in targets["fiber_type"]], np.uint8)
+    except KeyError as exc:
+        raise InputError(f"design {path!r}: fiber_type {exc.args[0]!r} is not one of {sorted(FIBER_CODES)}") from None
+    tcols = {n: targets[n] for n in ("catalog_id", "ra", "dec", "pmra", "pmdec", "parallax", "epoch",
+                                     "positioner_id", "priority", "magnitude")}
+    tcols["fiber_type"] = fiber
+    gcols = {n: guide[n] for n in guide.dtype.names}
+    return field, tcols, gcols
+
+
+# --------------------------------------------------------------------------- pointing
+
+
+class PointingLogic:
+    """Boresight of a field at a time: ``compute(ra, dec, time_ns)`` -> dict of BORESIGHT columns.
+
+    ``altitude_limit`` (deg) sets BELOW_ALT_LIMIT; below 0 deg BELOW_HORIZON is set too.
+    """
+
+    def __init__(self, site, altitude_limit=None):
+        self.site = get_site(site)
+        self.altitude_limit = self.site.altitude_limit if altitude_limit is None else float(altitude_limit)
+
+    def compute(self, *, field_id, ra, dec, position_angle, time_ns):
+        b = boresight(ra, dec, site=self.site, time=unix_ns_to_jd(time_ns))
+        flags = BoresightFlags(0)
+        if not b.alt >= self.altitude_limit:
+            flags |= BoresightFlags.BELOW_ALT_LIMIT
+        if not b.alt >= 0.0:
+            flags |= BoresightFlags.BELOW_HORIZON | BoresightFlags.BELOW_ALT_LIMIT
+        return dict(field_id=int(field_id), ra=float(ra), dec=float(dec), position_angle=float(position_angle),
+                    alt=b.alt, az=b.az, parallactic_angle=b.parallactic_angle,
+                    hour_angle=float(wrap180(b.hour_angle)), flags=int(flags))
+
+
+def boresight_from_row(row):
+    """A :class:`fps_coords.sky.Boresight` from a BORESIGHT record row (dec_observed is not carried: NaN)."""
+    return Boresight(float(row["alt"]), float(row["az"]), float(row["parallactic_angle"]),
+                     float(row["hour_angle"]), float("nan"))
+
+
+def check_boresight_row(row):
+    """Raise InputError if a BORESIGHT row is out of range."""
+    for name, lo, hi in (("alt", -90.0, 90.0), ("az", -360.0, 360.0), ("parallactic_angle", -360.0, 360.0),
+                         ("ra", -360.0, 360.0), ("dec", -90.0, 90.0), ("position_angle", -360.0, 360.0)):
+        v = float(row[name])
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise InputError(f"boresight {name} {v!r} is outside [{lo}, {hi}]")
+
+
+# --------------------------------------------------------------------------- field
+
+
+class FieldLogic:
+    """Design targets -> wok positions for one boresight (the published one) and scale.
+
+    ``compute(targets, boresight_row, time_ns, scale)`` -> dict of WOK_TARGETS columns, flags:
+    OUTSIDE_FIELD_MODEL (beyond the field/focal model), BELOW_HORIZON, UNASSIGNED.
+    """
+
+    def __init__(self, instrument):
+        self.inst = instrument if isinstance(instrument, Instrument) else Instrument(instrument)
+
+    def observation(self, boresight_row, time_ns, scale=None):
+        r = boresight_row
+        return self.inst.observation(ra=float(r["ra"]), dec=float(r["dec"]), position_angle=float(r["position_angle"]),
+                                     time=unix_ns_to_jd(time_ns), scale=scale, boresight=boresight_from_row(r))
+
+    def compute(self, targets, boresight_row, time_ns, scale=None):
+        obs = self.observation(boresight_row, time_ns, scale)
+        n = len(targets["ra"])
+        fiber = np.array([FIBER_NAMES.get(int(f), "boss") for f in targets["fiber_type"]]) if n else "boss"
+        x, y, ok, stages = self.inst.convert(
+            targets["ra"], targets["dec"], from_frame="icrs", to_frame="wok", observation=obs, fiber=fiber,
+            pmra=targets["pmra"], pmdec=targets["pmdec"], parallax=targets["parallax"], epoch=targets["epoch"],
+            intermediate=True)
+        flags = np.zeros(n, np.uint32)
+        below = ~stages["observed"][2]
+        flags[below] |= int(WokTargetFlags.BELOW_HORIZON)
+        outside = ~stages["focal"][2] & ~below
+        flags[outside] |= int(WokTargetFlags.OUTSIDE_FIELD_MODEL)
+        flags[np.asarray(targets["positioner_id"]) < 0] |= int(WokTargetFlags.UNASSIGNED)
+        return dict(field_id=np.full(n, int(boresight_row["field_id"]), np.int32),
+                    catalog_id=np.asarray(targets["catalog_id"]), positioner_id=np.asarray(targets["positioner_id"]),
+                    fiber_type=np.asarray(targets["fiber_type"]), x_wok=np.asarray(x, float).reshape(n),
+                    y_wok=np.asarray(y, float).reshape(n),
+                    # The library's wok frame is planar (x, y); z is not modelled yet.
+                    z_wok=np.zeros(n), flags=flags)
+
+
+# --------------------------------------------------------------------------- robots
+
+
+class RobotLogic:
+    """Wok targets -> arm angles for every robot of the wok.
+
+    Each robot with an assigned target gets the inverse kinematics of its fibre with its own
+    metrology; unassigned robots are parked at (``park_alpha``, ``park_beta``) deg; a target
+    without a solution (or with no finite wok position) is flagged UNREACHABLE and its robot parked.
+
+    ``resolver`` (optional) is the collision hook: ``resolver(positioner_id, alpha, beta, flags)
+    -> (alpha, beta, flags)`` called on the full arrays after the kinematics (e.g.
+    ``fps_coords.collision``); it may move robots and set RobotFlags.COLLISION_FALLBACK.
+    """
+
+    def __init__(self, instrument, park_alpha=0.0, park_beta=180.0, resolver=None):
+        self.inst = instrument if isinstance(instrument, Instrument) else Instrument(instrument)
+        self.park_alpha, self.park_beta = float(park_alpha), float(park_beta)
+        self.resolver = resolver
+        self.positioner_id = np.asarray(self.inst.robots.positioner_id, np.int32)
+
+    def compute(self, wok):
+        """``wok``: mapping of WOK_TARGETS columns. Returns (status columns dict, problems dict)
+        where problems holds ``unknown`` (positioner ids not in this wok) and ``duplicate`` ids."""
+        ids = self.positioner_id
+        n = len(ids)
+        alpha = np.full(n, self.park_alpha)
+        beta = np.full(n, self.park_beta)
+        catalog = np.full(n, -1, np.int64)
+        fiber_type = np.zeros(n, np.uint8)
+        flags = np.full(n, int(RobotFlags.UNASSIGNED_PARKED), np.uint32)
+        field_id = int(wok["field_id"][0]) if len(wok["field_id"]) else -1
+
+        pid = np.asarray(wok["positioner_id"], np.int64)
+        index = {int(p): k for k, p in enumerate(ids)}
+        rows = np.fromiter((index.get(int(p), -1) for p in pid), np.int64, len(pid))
+        unknown = sorted(set(pid[(rows < 0) & (pid >= 0)].tolist()))
+        assigned = np.flatnonzero(rows >= 0)
+        _, first = np.unique(rows[assigned], return_index=True)
+        duplicate = sorted(set(pid[assigned].tolist()) - set(pid[assigned[first]].tolist())) if len(assigned) else []
+        take = assigned[first]
+        if len(take):
+            r = rows[take]
+            fib = np.array([FIBER_NAMES.get(int(f), "boss") for f in np.asarray(wok["fiber_type"])[take]])
+            x = np.asarray(wok["x_wok"], float)[take]
+            y = np.asarray(wok["y_wok"], float)[take]
+            a, b, ok = self.inst.convert(x, y, from_frame="wok", to_frame="positioner", robot=ids[r], fiber=fib)
+            ok = np.asarray(ok) & np.isfinite(a) & np.isfinite(b)
+            catalog[r] = np.asarray(wok["catalog_id"])[take]
+            fiber_type[r] = np.asarray(wok["fiber_type"])[take]
+            alpha[r[ok]] = a[ok]
+            beta[r[ok]] = b[ok]
+            flags[r[ok]] = 0
+            flags[r[~ok]] = int(RobotFlags.UNREACHABLE)
+        if self.resolver is not None:
+            alpha, beta, flags = self.resolver(ids, alpha, beta, flags)
+        status = dict(field_id=np.full(n, field_id, np.int32), positioner_id=ids, alpha=alpha, beta=beta,
+                      catalog_id=catalog, fiber_type=fiber_type, flags=np.asarray(flags, np.uint32))
+        return status, dict(unknown=unknown, duplicate=duplicate)
+
+
+# --------------------------------------------------------------------------- guider
+
+
+def expected_guide_pixels(inst, observation, stars):
+    """Guide stars (GUIDE_STARS columns) -> (gfa_id, catalog_id, x_pix, y_pix, magnitude, on_chip)."""
+    gfa = np.asarray(stars["gfa_id"], np.int64)
+    x, y, ok = inst.convert(stars["ra"], stars["dec"], from_frame="icrs", to_frame="guide", observation=observation,
+                            gfa=gfa, pmra=stars["pmra"], pmdec=stars["pmdec"], parallax=stars["parallax"],
+                            epoch=stars["epoch"])
+    return dict(gfa_id=gfa.astype(np.int32), catalog_id=np.asarray(stars["catalog_id"], np.int64),
+                x_pix=np.asarray(x, float), y_pix=np.asarray(y, float),
+                magnitude=np.asarray(stars["magnitude"], np.float32)), np.asarray(ok, bool)
+
+
+def match_by_catalog_id(expected, measured):
+    """Indices (i_expected, i_measured) of rows sharing a catalog_id (>= 0) and a gfa_id."""
+    key_e = {(int(g), int(c)): i for i, (g, c) in enumerate(zip(expected["gfa_id"], expected["catalog_id"])) if c >= 0}
+    ie, im = [], []
+    for j, (g, c) in enumerate(zip(measured["gfa_id"], measured["catalog_id"])):
+        i = key_e.get((int(g), int(c)))
+        if i is not None:
+            ie.append(i)
+            im.append(j)
+    return np.array(ie, np.int64), np.array(im, np.int64)
+
+
+def fit_similarity(src, dst):
+    """Least-squares similarity ``dst = k R(theta) src + t`` of (N, 2) arrays.
+
+    Returns (k, theta deg, tx, ty, rms of the residuals)."""
+    src = np.asarray(src, float)
+    dst = np.asarray(dst, float)
+    n = len(src)
+    a = np.zeros((2 * n, 4))
+    a[0::2] = np.column_stack([src[:, 0], -src[:, 1], np.ones(n), np.zeros(n)])
+    a[1::2] = np.column_stack([src[:, 1], src[:, 0], np.zeros(n), np.ones(n)])
+    rhs = dst.reshape(-1)
+    p, *_ = np.linalg.lstsq(a, rhs, rcond=None)
+    res = a @ p - rhs
+    rms = float(np.sqrt(np.mean(res[0::2] ** 2 + res[1::2] ** 2)))
+    return float(np.hypot(p[0], p[1])), float(np.degrees(np.arctan2(p[1], p[0]))), float(p[2]), float(p[3]), rms
+
+
+def similarity_transform(xy, scale_ratio, rotation_deg, offset):
+    """``xy`` (N, 2) mm scaled by ``scale_ratio``, rotated by ``rotation_deg`` about the origin, then offset."""
+    t = np.radians(rotation_deg)
+    c, s = np.cos(t), np.sin(t)
+    x, y = xy[:, 0], xy[:, 1]
+    return np.column_stack([scale_ratio * (c * x - s * y) + offset[0], scale_ratio * (s * x + c * y) + offset[1]])
+
+
+class GuiderModel:
+    """Guider scale estimation and filtering.
+
+    :meth:`update` takes one exposure: matched expected and measured pixels per GFA and the scale
+    the expected pixels were computed with. Both are converted to wok mm through each GFA's
+    tangent frame and a similarity (scale, rotation, offset) is fitted across all cameras. The
+    exposure's scale estimate is ``basis_scale / k`` (the wok is focal / scale). A fit is rejected
+    when it has fewer than ``min_stars`` stars, an RMS above ``max_rms_mm``, or a scale more than
+    ``max_jump_ppm`` from the applied scale. Accepted fits enter a timestamped history; the target
+    scale is a sigma-clipped (``clip_sigma``), recency-weighted (e-folding ``recency_s``) mean of
+    the fits younger than ``max_age_s``, used only with at least ``min_points`` of them (fewer:
+    the applied scale is held; none: the target is ``default_scale``). The applied scale moves
+    towards the target by at most ``max_step_ppm`` per update.
+    """
+
+    def __init__(self, instrument, *, default_scale=None, min_stars=4, max_rms_mm=0.05, max_jump_ppm=2000.0,
+                 min_points=3, max_age_s=600.0, recency_s=120.0, clip_sigma=3.0, max_step_ppm=100.0):
+        self.inst = instrument if isinstance(instrument, Instrument) else Instrument(instrument)
+        self.default_scale = self.inst.site.scale if default_scale is None else float(default_scale)
+        self.min_stars, self.max_rms_mm, self.max_jump_ppm = int(min_stars), float(max_rms_mm), float(max_jump_ppm)
+        self.min_points, self.max_age_s, self.recency_s = int(min_points), float(max_age_s), float(recency_s)
+        self.clip_sigma, self.max_step_ppm = float(clip_sigma), float(max_step_ppm)
+        self.applied_scale = self.default_scale
+        self.history = []  # (time_s, scale)
+
+    def to_wok(self, gfa_id, x_pix, y_pix):
+        x, y, _ = self.inst.convert(x_pix, y_pix, from_frame="guide", to_frame="wok", gfa=gfa_id)
+        return np.column_stack([np.ravel(x), np.ravel(y)])
+
+    def target_scale(self, time_s):
+        recent = [(t, s) for t, s in self.history if 0.0 <= time_s - t <= self.max_age_s]
+        if not recent:
+            return self.default_scale
+        if len(recent) < self.min_points:
+            return self.applied_scale
+        t = np.array([r[0] for r in recent])
+        s = np.array([r[1] for r in recent])
+        w = np.exp(-(time_s - t) / self.recency_s)
+        keep = np.ones(len(s), bool)
+        for _ in range(5):
+            mean = np.average(s[keep], weights=w[keep])
+            sd = np.std(s[keep])
+            new = np.abs(s - mean) <= max(self.clip_sigma * sd, 1e-12)
+            if new.sum() < self.min_points or np.array_equal(new, keep):
+                break
+            keep = new
+        return float(np.average(s[keep], weights=w[keep]))
+
+    def update(self, time_s, gfa_id, expected_pix, measured_pix, basis_scale):
+        """One exposure at ``time_s`` (s): ``gfa_id`` (N,), ``expected_pix`` / ``measured_pix`` (N, 2)
+        matched rows, ``basis_scale`` the scale of the expected pixels. Returns a dict of the
+        GUIDER_SCALE columns (except field_id)."""
+        gfa_id = np.asarray(gfa_id, np.int64)
+        expected_pix = np.asarray(expected_pix, float).reshape(-1, 2)
+        measured_pix = np.asarray(measured_pix, float).reshape(-1, 2)
+        good = np.isfinite(expected_pix).all(1) & np.isfinite(measured_pix).all(1)
+        n = int(good.sum())
+        out = dict(scale=float("nan"), rotation=float("nan"), offset_x=float("nan"), offset_y=float("nan"),
+                   rms=float("nan"), n_stars=n, accepted=0)
+        if n >= max(self.min_stars, 2):
+            src = self.to_wok(gfa_id[good], expected_pix[good, 0], expected_pix[good, 1])
+            dst = self.to_wok(gfa_id[good], measured_pix[good, 0], measured_pix[good, 1])
+            k, rot, tx, ty, rms = fit_similarity(src, dst)
+            est = float(basis_scale) / k
+            out.update(scale=est, rotation=rot, offset_x=tx, offset_y=ty, rms=rms)
+            jump_ppm = abs(est / self.applied_scale - 1.0) * 1e6
+            if rms <= self.max_rms_mm and jump_ppm <= self.max_jump_ppm:
+                out["accepted"] = 1
+                self.history.append((float(time_s), est))
+        self.history = [(t, s) for t, s in self.history if time_s - t <= self.max_age_s]
+        target = self.target_scale(float(time_s))
+        step = self.max_step_ppm * 1e-6 * self.applied_scale
+        self.applied_scale += float(np.clip(target - self.applied_scale, -step, step))
+        out["applied_scale"] = self.applied_scale
+        return out
+
+
+class CameraModel:
+    """Simulated guide cameras: the true sky with a true scale, rotation (deg) and offset (mm)
+    applied in the wok, then wok -> guide pixels with seeded Gaussian centroid noise (pix)."""
+
+    def __init__(self, instrument, *, true_scale=None, rotation=0.0, offset_x=0.0, offset_y=0.0, noise_pix=0.05,
+                 seed=0):
+        self.inst = instrument if isinstance(instrument, Instrument) else Instrument(instrument)
+        self.true_scale = self.inst.site.scale if true_scale is None else float(true_scale)
+        self.rotation, self.offset = float(rotation), (float(offset_x), float(offset_y))
+        self.noise_pix = float(noise_pix)
+        self.rng = np.random.default_rng(seed)
+
+    def centroids(self, observation_true, stars):
+        """``observation_true`` must carry the true scale. Returns dict of GUIDER_CENTROIDS columns (on-chip only)."""
+        gfa = np.asarray(stars["gfa_id"], np.int64)
+        x, y, ok = self.inst.convert(stars["ra"], stars["dec"], from_frame="icrs", to_frame="wok",
+                                     observation=observation_true, wavelength="gfa", pmra=stars["pmra"], pmdec=stars["pmdec"],
+                                     parallax=stars["parallax"], epoch=stars["epoch"])
+        xy = similarity_transform(np.column_stack([np.ravel(x), np.ravel(y)]), 1.0, self.rotation, self.offset)
+        px, py, on = self.inst.convert(xy[:, 0], xy[:, 1], from_frame="wok", to_frame="guide", gfa=gfa)
+        px = np.asarray(px, float) + self.rng.normal(0.0, self.noise_pix, len(gfa))
+        py = np.asarray(py, float) + self.rng.normal(0.0, self.noise_pix, len(gfa))
+        keep = np.asarray(ok, bool) & np.asarray(on, bool)
+        mag = np.asarray(stars["magnitude"], float)
+        flux = 10.0 ** (-0.4 * (mag - 25.0))
+        return dict(gfa_id=gfa[keep].astype(np.int32), catalog_id=np.asarray(stars["catalog_id"], np.int64)[keep],
+                    x_pix=px[keep], y_pix=py[keep], flux=np.where(np.isfinite(flux), flux, 0.0)[keep])
+
+
+__all__ = ["CameraModel", "FieldLogic", "GuiderModel", "PointingLogic", "RobotLogic", "boresight_from_row",
+           "check_boresight_row", "design_columns", "expected_guide_pixels", "fit_similarity",
+           "match_by_catalog_id", "similarity_transform", "wrap180", "jd_to_unix_ns"]
