@@ -46,7 +46,7 @@ def test_the_test_session_environment():
 
 def test_importing_the_package_does_not_import_ros():
     code = (
-        "import sys, fps_msgs_py, fps_msgs_py.env\n"
+        "import sys, fps_msgs_py, fps_msgs_py.env, fps_msgs_py.flags\n"
         "loaded = sorted(m for m in ('rclpy', 'sensor_msgs', 'std_msgs', 'builtin_interfaces') if m in sys.modules)\n"
         "assert not loaded, loaded\n"
         "assert fps_msgs_py.MessageError.__mro__[1] is ValueError\n"

@@ -1,0 +1,448 @@
+"""The message contract: topic names, message types, QoS, frame ids, units and record schemas.
+
+This module is the single source of truth for what travels between the
+fps_coords nodes. Only standard ``common_interfaces`` types are used, so any
+ROS 2 or Foxglove tool can show every topic without a build step.
+
+Record topics (target lists, robot tables, star lists, single state rows) are
+``sensor_msgs/PointCloud2`` with one point per row and one named PointField
+per column (see :mod:`fps_msgs_py.pointcloud`; int64 catalogue ids travel as
+``<name>_hi``/``<name>_lo`` UINT32 pairs). Their columns are described by a
+:class:`~fps_msgs_py.schema.RecordSchema`; use :meth:`RecordTopic.to_msg` and
+:meth:`RecordTopic.from_msg`.
+
+Header stamps are the time the values were computed for (UTC, see
+:mod:`fps_msgs_py.stamps`); header frame ids name the frame of the coordinate
+columns.
+
+Angles are degrees everywhere except in ``sensor_msgs/JointState`` (radians,
+REP 103); lengths in the wok are mm; detector positions are pixels.
+
+Quality of service
+------------------
+:data:`LATCHED` (reliable, transient local, keep last 1)
+    For state that changes rarely and that a node started or restarted later
+    must still get: the design, the boresight, the guider scale. The publisher
+    keeps the last message and hands it to every new subscriber. Both ends must
+    use it: a transient-local subscriber and a volatile publisher are
+    incompatible and nothing is delivered.
+:data:`STREAM` (reliable, volatile, keep last 10)
+    For per-cycle data (wok targets, robot commands and status, guider
+    centroids, diagnostics). Reliable, because our rates are low (<= a few Hz)
+    and a lost robot table is worse than a late one; volatile, because a late
+    joiner must not act on a stale cycle; depth 10 absorbs a subscriber stalled
+    for a few cycles.
+:data:`CLOCK` (best effort, volatile, keep last 1)
+    For ``/clock``, as rclpy's own sim-time subscription expects; only the
+    newest time matters.
+"""
+
+import dataclasses
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState, PointCloud2
+from visualization_msgs.msg import MarkerArray
+
+from .errors import MessageError
+from .schema import Column, RecordSchema
+
+# --------------------------------------------------------------------------- QoS
+
+LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+STREAM = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+CLOCK = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+# --------------------------------------------------------------------------- frame ids
+
+FRAME_ICRS = "icrs"  #: ICRS (ra, dec), catalogue epoch given per row.
+FRAME_OBSERVED = "observed"  #: topocentric observed (refracted) alt/az, hour angle.
+FRAME_FOCAL = "focal"  #: telescope focal plane (mm).
+FRAME_WOK = "wok"  #: wok frame (mm), fixed to the plate holding the robots and GFAs.
+FRAME_TANGENT = "tangent"  #: tangent plane of one robot or GFA (mm).
+#: Header frame of guider record sets: each row is in the frame ``gfa<gfa_id>`` of its own camera.
+FRAME_GFA_ROWS = "gfa"
+GFA_IDS = (1, 2, 3, 4, 5, 6)
+
+
+def gfa_frame(gfa_id):
+    """Frame id ``"gfa<N>"`` (pixels of guide camera ``N``, 1..6)."""
+    if gfa_id not in GFA_IDS:
+        raise MessageError(f"gfa_id {gfa_id!r} is not one of {GFA_IDS}")
+    return f"gfa{int(gfa_id)}"
+
+
+# --------------------------------------------------------------------------- units
+
+DEG = "deg"
+MM = "mm"
+PIX = "pix"
+MAS = "mas"
+MAS_PER_YR = "mas/yr"
+JULIAN_YEAR = "yr"  # Julian epoch, e.g. 2015.5
+JD_UTC = "d"  # Julian Date, UTC (POSIX days, see fps_msgs_py.stamps)
+MAG = "mag"
+ADU = "adu"
+ONE = "1"  # dimensionless ratio
+NONE = ""  # ids, codes, counts and flags
+
+
+# --------------------------------------------------------------------------- topic classes
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Topic:
+    """One topic of the contract.
+
+    Attributes
+    ----------
+    name : str
+        Absolute topic name.
+    msg_type : type
+        Message class (a ``common_interfaces`` type).
+    qos : rclpy.qos.QoSProfile
+        Profile both publishers and subscribers use.
+    frame_id : str
+        ``header.frame_id`` of every message ("" where the type has no frame).
+    doc : str
+        What the topic carries and what its stamp means.
+    """
+
+    name: str
+    msg_type: type
+    qos: QoSProfile
+    frame_id: str
+    doc: str
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RecordTopic(Topic):
+    """A ``sensor_msgs/PointCloud2`` topic whose points are rows of :attr:`schema`."""
+
+    schema: RecordSchema
+
+    def to_msg(self, records, stamp):
+        """PointCloud2 of ``records`` (structured array or column mapping, schema units), stamped ``stamp``.
+
+        ``stamp``: ``builtin_interfaces/Time``, ``rclpy.time.Time`` or int ns since the Unix epoch.
+        """
+        try:
+            return self.schema.to_msg(records, stamp, self.frame_id)
+        except MessageError as exc:
+            raise MessageError(f"{self.name}: {exc}") from None
+
+    def from_msg(self, msg):
+        """Rows of ``msg`` as a structured array of ``schema.dtype``; checks the frame id too.
+
+        Raises
+        ------
+        MessageError
+            Prefixed with the topic name: malformed message, wrong frame id, or
+            a column missing or mistyped (see :meth:`RecordSchema.from_msg`).
+        """
+        if msg.header.frame_id != self.frame_id:
+            raise MessageError(f"{self.name}: header.frame_id {msg.header.frame_id!r}, expected {self.frame_id!r}")
+        try:
+            return self.schema.from_msg(msg)
+        except MessageError as exc:
+            raise MessageError(f"{self.name}: {exc}") from None
+
+
+# --------------------------------------------------------------------------- shared columns
+
+
+def _ra(doc="right ascension, ICRS"):
+    return Column("ra", "f8", DEG, doc)
+
+
+def _dec(doc="declination, ICRS"):
+    return Column("dec", "f8", DEG, doc)
+
+
+_CATALOG_ID = Column("catalog_id", "i8", NONE, "catalogue id (SDSS catalogid), exact int64; -1 = none")
+_FIELD_ID = Column("field_id", "i4", NONE, "field id of the design this row belongs to")
+_PMRA = Column("pmra", "f8", MAS_PER_YR, "proper motion in right ascension, times cos(dec); 0 if unknown")
+_PMDEC = Column("pmdec", "f8", MAS_PER_YR, "proper motion in declination; 0 if unknown")
+_PARALLAX = Column("parallax", "f8", MAS, "parallax; 0 if unknown")
+_EPOCH = Column("epoch", "f8", JULIAN_YEAR, "Julian epoch of ra/dec (e.g. 2015.5 for Gaia DR2/DR3)")
+_FIBER_TYPE = Column("fiber_type", "u1", NONE, "fps_msgs_py.flags.FiberType: 0 BOSS, 1 APOGEE, 2 METROLOGY")
+_POSITIONER_ID = Column("positioner_id", "i4", NONE, "positioner (robot) id; -1 = unassigned")
+_GFA_ID = Column("gfa_id", "i4", NONE, "guide camera 1..6 (frame gfa<gfa_id>)")
+_X_PIX = Column("x_pix", "f8", PIX, "column position on the GFA detector (CCD frame of fps_coords.guide)")
+_Y_PIX = Column("y_pix", "f8", PIX, "row position on the GFA detector (CCD frame of fps_coords.guide)")
+_POSITION_ANGLE = Column(
+    "position_angle", "f8", DEG, "position angle of the field, east of north (convention of fps_coords.field)"
+)
+
+# --------------------------------------------------------------------------- record schemas
+
+FIELD_SCHEMA = RecordSchema(
+    columns=(
+        _FIELD_ID,
+        Column("design_id", "i4", NONE, "design id"),
+        Column("site_code", "u1", NONE, "fps_msgs_py.flags.Site: 0 APO, 1 LCO"),
+        _ra("boresight right ascension, ICRS"),
+        _dec("boresight declination, ICRS"),
+        _POSITION_ANGLE,
+        Column("jd_start", "f8", JD_UTC, "planned start of the observation, Julian Date UTC"),
+    ),
+    doc="The field being observed: boresight and position angle of the current design.",
+    single_row=True,
+)
+
+TARGETS_SCHEMA = RecordSchema(
+    columns=(
+        _CATALOG_ID,
+        _ra(),
+        _dec(),
+        _PMRA,
+        _PMDEC,
+        _PARALLAX,
+        _EPOCH,
+        _FIBER_TYPE,
+        _POSITIONER_ID,
+        Column("priority", "i4", NONE, "design priority, passed through unchanged"),
+        Column("magnitude", "f4", MAG, "magnitude used in the design (band as in the design); NaN if unknown"),
+    ),
+    doc="One science, sky or standard target of the design and the fibre it is assigned to.",
+)
+
+GUIDE_STARS_SCHEMA = RecordSchema(
+    columns=(
+        _CATALOG_ID,
+        _ra(),
+        _dec(),
+        _PMRA,
+        _PMDEC,
+        _PARALLAX,
+        _EPOCH,
+        Column("magnitude", "f4", MAG, "guide-band magnitude (Gaia G); NaN if unknown"),
+        _GFA_ID,
+    ),
+    doc="One guide star of the design and the camera expected to see it.",
+)
+
+BORESIGHT_SCHEMA = RecordSchema(
+    columns=(
+        _FIELD_ID,
+        _ra("boresight right ascension, ICRS"),
+        _dec("boresight declination, ICRS"),
+        _POSITION_ANGLE,
+        Column("alt", "f8", DEG, "observed (refracted) altitude of the boresight"),
+        Column("az", "f8", DEG, "observed azimuth of the boresight, north = 0, east = 90"),
+        Column("parallactic_angle", "f8", DEG, "parallactic angle of the boresight"),
+        Column("hour_angle", "f8", DEG, "local apparent hour angle, positive west, in [-180, 180)"),
+        Column("flags", "u4", NONE, "fps_msgs_py.flags.BoresightFlags"),
+    ),
+    doc="Where the telescope points at the stamp time (header frame 'observed'; ra/dec are ICRS).",
+    single_row=True,
+)
+
+WOK_TARGETS_SCHEMA = RecordSchema(
+    columns=(
+        _FIELD_ID,
+        _CATALOG_ID,
+        _POSITIONER_ID,
+        _FIBER_TYPE,
+        Column("x_wok", "f8", MM, "wok x"),
+        Column("y_wok", "f8", MM, "wok y"),
+        Column("z_wok", "f8", MM, "wok z (along the wok axis, on the curved focal surface)"),
+        Column("flags", "u4", NONE, "fps_msgs_py.flags.WokTargetFlags"),
+    ),
+    doc="One design target projected into the wok at the stamp time.",
+)
+
+ROBOT_STATUS_SCHEMA = RecordSchema(
+    columns=(
+        _FIELD_ID,
+        Column("positioner_id", "i4", NONE, "positioner (robot) id"),
+        Column("alpha", "f8", DEG, "commanded alpha (first arm) angle"),
+        Column("beta", "f8", DEG, "commanded beta (second arm) angle"),
+        Column("catalog_id", "i8", NONE, "catalogue id of the target it serves; -1 = none"),
+        Column("fiber_type", "u1", NONE, "FiberType of the fibre placed on the target"),
+        Column("flags", "u4", NONE, "fps_msgs_py.flags.RobotFlags"),
+    ),
+    doc="One robot: the arm angles it is commanded to and why.",
+)
+
+GUIDER_EXPECTED_SCHEMA = RecordSchema(
+    columns=(
+        _GFA_ID,
+        _CATALOG_ID,
+        _X_PIX,
+        _Y_PIX,
+        Column("magnitude", "f4", MAG, "guide-band magnitude (Gaia G)"),
+    ),
+    doc="One guide star where it should appear on its camera at the stamp time.",
+)
+
+GUIDER_CENTROIDS_SCHEMA = RecordSchema(
+    columns=(
+        _GFA_ID,
+        Column("catalog_id", "i8", NONE, "matched guide star; -1 = unmatched detection"),
+        _X_PIX,
+        _Y_PIX,
+        Column("flux", "f8", ADU, "background-subtracted flux of the detection"),
+    ),
+    doc="One star detected on a guide camera (measured or simulated).",
+)
+
+GUIDER_SCALE_SCHEMA = RecordSchema(
+    columns=(
+        _FIELD_ID,
+        Column("scale", "f8", ONE, "fitted plate-scale factor of this exposure (1 = nominal)"),
+        Column("rotation", "f8", DEG, "fitted rotation about the wok centre, counter-clockwise"),
+        Column("offset_x", "f8", MM, "fitted offset along wok x"),
+        Column("offset_y", "f8", MM, "fitted offset along wok y"),
+        Column("rms", "f8", MM, "RMS of the fit residuals, in the wok (mm)"),
+        Column("n_stars", "i4", NONE, "number of stars in the fit"),
+        Column("accepted", "u1", NONE, "1 if the fit entered the scale history, 0 if rejected"),
+        Column("applied_scale", "f8", ONE, "scale factor in use after filtering (history mean, clipped)"),
+    ),
+    doc="The guider's scale/rotation/offset fit and the scale factor applied to the focal-plane model.",
+    single_row=True,
+)
+
+# --------------------------------------------------------------------------- topics
+
+DESIGN_FIELD = RecordTopic(
+    name="/fps/design/field",
+    msg_type=PointCloud2,
+    qos=LATCHED,
+    frame_id=FRAME_ICRS,
+    doc="Current field (one row). Stamp: when the design was loaded.",
+    schema=FIELD_SCHEMA,
+)
+DESIGN_TARGETS = RecordTopic(
+    name="/fps/design/targets",
+    msg_type=PointCloud2,
+    qos=LATCHED,
+    frame_id=FRAME_ICRS,
+    doc="Targets of the current design. Stamp: when the design was loaded.",
+    schema=TARGETS_SCHEMA,
+)
+DESIGN_GUIDE_STARS = RecordTopic(
+    name="/fps/design/guide_stars",
+    msg_type=PointCloud2,
+    qos=LATCHED,
+    frame_id=FRAME_ICRS,
+    doc="Guide stars of the current design. Stamp: when the design was loaded.",
+    schema=GUIDE_STARS_SCHEMA,
+)
+BORESIGHT = RecordTopic(
+    name="/fps/boresight",
+    msg_type=PointCloud2,
+    qos=LATCHED,
+    frame_id=FRAME_OBSERVED,
+    doc="Telescope pointing (one row). Stamp: the time alt/az/hour angle are computed for.",
+    schema=BORESIGHT_SCHEMA,
+)
+WOK_TARGETS = RecordTopic(
+    name="/fps/field/wok_targets",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_WOK,
+    doc="Design targets in the wok. Stamp: the observing time of the projection.",
+    schema=WOK_TARGETS_SCHEMA,
+)
+ROBOT_COMMANDS = Topic(
+    name="/fps/robot/commands",
+    msg_type=JointState,
+    qos=STREAM,
+    frame_id="",
+    doc=(
+        "Arm angles for every robot (fps_msgs_py.joints: joints '<positioner_id>_alpha'/'_beta', radians). "
+        "Stamp: the observing time the angles are computed for."
+    ),
+)
+ROBOT_STATUS = RecordTopic(
+    name="/fps/robot/status",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_WOK,
+    doc="Per-robot command details and flags. Stamp: same as the matching /fps/robot/commands.",
+    schema=ROBOT_STATUS_SCHEMA,
+)
+GUIDER_EXPECTED = RecordTopic(
+    name="/fps/guider/expected",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_GFA_ROWS,
+    doc="Predicted guide-star pixels. Stamp: the time of the prediction.",
+    schema=GUIDER_EXPECTED_SCHEMA,
+)
+GUIDER_CENTROIDS = RecordTopic(
+    name="/fps/guider/centroids",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_GFA_ROWS,
+    doc="Detected guide-star centroids. Stamp: mid-exposure time.",
+    schema=GUIDER_CENTROIDS_SCHEMA,
+)
+GUIDER_SCALE = RecordTopic(
+    name="/fps/guider/scale",
+    msg_type=PointCloud2,
+    qos=LATCHED,
+    frame_id=FRAME_WOK,
+    doc="Latest scale fit and applied scale (one row). Stamp: mid-exposure time of the fit.",
+    schema=GUIDER_SCALE_SCHEMA,
+)
+DIAGNOSTICS = Topic(
+    name="/diagnostics",
+    msg_type=DiagnosticArray,
+    qos=STREAM,
+    frame_id="",
+    doc="Per-target / per-robot problems (fps_msgs_py.diagnostics). Stamp: time of the check.",
+)
+CLOCK_TOPIC = Topic(
+    name="/clock",
+    msg_type=Clock,
+    qos=CLOCK,
+    frame_id="",
+    doc="Simulated time (use_sim_time) published by the night simulator and replay.",
+)
+MARKERS = Topic(
+    name="/fps/markers",
+    msg_type=MarkerArray,
+    qos=STREAM,
+    frame_id=FRAME_WOK,
+    doc="Reserved: visualisation of the wok (robots, targets, GFAs) for Foxglove/RViz.",
+)
+
+#: Every topic of the contract, by name.
+TOPICS = {
+    t.name: t
+    for t in (
+        DESIGN_FIELD,
+        DESIGN_TARGETS,
+        DESIGN_GUIDE_STARS,
+        BORESIGHT,
+        WOK_TARGETS,
+        ROBOT_COMMANDS,
+        ROBOT_STATUS,
+        GUIDER_EXPECTED,
+        GUIDER_CENTROIDS,
+        GUIDER_SCALE,
+        DIAGNOSTICS,
+        CLOCK_TOPIC,
+        MARKERS,
+    )
+}
+#: The PointCloud2 record topics, by name.
+RECORD_TOPICS = {name: t for name, t in TOPICS.items() if isinstance(t, RecordTopic)}
