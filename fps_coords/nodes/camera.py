@@ -1,0 +1,67 @@
+"""Simulated guide cameras: centroids of the design's guide stars as the true sky shows them.
+
+Parameters: ``site``; ``true_scale`` (0 = the site's default), ``rotation`` (deg), ``offset_x`` /
+``offset_y`` (mm, in the wok), ``noise_pix`` (Gaussian centroid noise, pixels), ``seed``. On
+every boresight it publishes GUIDER_CENTROIDS stamped with the boresight's stamp: the library's
+wok positions at the true scale, rotated and offset, then wok -> guide pixels, plus noise.
+"""
+
+from fps_msgs_py import MessageError
+from fps_msgs_py.topics import BORESIGHT, DESIGN_GUIDE_STARS, GUIDER_CENTROIDS
+
+from ..errors import FPSError
+from ..instrument import Instrument
+from ._ros import FPSNode, finite, header_ns, non_negative, run
+from .logic import CameraModel, FieldLogic, check_boresight_row
+from .pointing import _site_ok
+
+
+class CameraNode(FPSNode):
+    def __init__(self, **kwargs):
+        super().__init__("camera", **kwargs)
+        site = self.declare("site", "APO", _site_ok, "site name")
+        self.declare("true_scale", 0.0, lambda v: v == 0.0 or (finite(v) and 0.9 < v < 1.1), "0 = the site's")
+        self.declare("rotation", 0.0, finite, "true rotation, deg")
+        self.declare("offset_x", 0.0, finite, "true offset along wok x, mm")
+        self.declare("offset_y", 0.0, finite, "true offset along wok y, mm")
+        self.declare("noise_pix", 0.05, non_negative, "centroid noise, pixels")
+        self.declare("seed", 0, lambda v: isinstance(v, int) and v >= 0, "noise seed")
+        inst = Instrument(site)
+        self.field = FieldLogic(inst)
+        self.model = CameraModel(inst, true_scale=self.param("true_scale") or None, rotation=self.param("rotation"),
+                                 offset_x=self.param("offset_x"), offset_y=self.param("offset_y"),
+                                 noise_pix=self.param("noise_pix"), seed=self.param("seed"))
+        self.stars = None
+        self.pub = self.create_publisher(GUIDER_CENTROIDS.msg_type, GUIDER_CENTROIDS.name, GUIDER_CENTROIDS.qos)
+        self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_stars,
+                                 DESIGN_GUIDE_STARS.qos)
+        self.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, self.on_boresight, BORESIGHT.qos)
+
+    def on_stars(self, msg):
+        try:
+            rows = DESIGN_GUIDE_STARS.from_msg(msg)
+        except MessageError as exc:
+            self.problem("bad_guide_stars", f"ignored guide stars: {exc}")
+            return
+        self.stars = {n: rows[n] for n in rows.dtype.names}
+
+    def on_boresight(self, msg):
+        if self.stars is None:
+            return
+        try:
+            row = BORESIGHT.from_msg(msg)[0]
+            check_boresight_row(row)
+            t = header_ns(msg)
+            cols = self.model.centroids(self.field.observation(row, t, self.model.true_scale), self.stars)
+        except (MessageError, FPSError) as exc:
+            self.problem("bad_boresight", f"ignored boresight: {exc}")
+            return
+        self.pub.publish(GUIDER_CENTROIDS.to_msg(cols, t))
+
+
+def main(args=None):
+    run(CameraNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,87 @@
+"""Composition: several fps_coords nodes in one process on one SingleThreadedExecutor.
+
+``python -m fps_coords.nodes.compose [--params-dir DIR] design pointing field robot ...``
+(default: all nodes). Parameters come from ``<params-dir>/<node>.yaml`` (the ``/**`` section)
+and ``--ros-args -p`` overrides apply to every node.
+"""
+
+import argparse
+import importlib
+import os
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
+from fps_msgs_py import configure_ros_environment
+
+from . import NODE_NAMES
+
+NODE_CLASSES = dict(design="DesignNode", pointing="PointingNode", field="FieldNode", robot="RobotNode",
+                    guider="GuiderNode", camera="CameraNode")
+
+
+def default_params_dir():
+    from ..config import config_dir
+
+    return os.path.join(str(config_dir()), "nodes")
+
+
+def yaml_parameters(path):
+    """The ``/**`` (or any node's) ros__parameters of a node parameter file, as a dict."""
+    import yaml
+
+    if not path or not os.path.exists(path):
+        return {}
+    with open(path, encoding="utf-8") as fh:
+        doc = yaml.safe_load(fh) or {}
+    out = {}
+    for section in doc.values():
+        out.update((section or {}).get("ros__parameters", {}))
+    return out
+
+
+def build_nodes(names, params=None, params_dir=None, context=None):
+    """Nodes ``names`` with parameters from ``params_dir`` YAML files plus ``params[name]`` overrides."""
+    params = params or {}
+    params_dir = default_params_dir() if params_dir is None else params_dir
+    nodes = []
+    for name in names:
+        values = yaml_parameters(os.path.join(params_dir, f"{name}.yaml"))
+        values.update(params.get(name, {}))
+        cls = getattr(importlib.import_module(f"fps_coords.nodes.{name}"), NODE_CLASSES[name])
+        nodes.append(cls(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+    return nodes
+
+
+def main(args=None):
+    args = sys.argv if args is None else args
+    configure_ros_environment()
+    rclpy.init(args=args)
+    user = rclpy.utilities.remove_ros_args(args)[1:]
+    p = argparse.ArgumentParser(prog="fps-compose", description=__doc__.splitlines()[0])
+    p.add_argument("nodes", nargs="*", default=list(NODE_NAMES), choices=list(NODE_NAMES) + [[]])
+    p.add_argument("--params-dir", default=None)
+    opts = p.parse_args(user)
+    nodes = []
+    executor = SingleThreadedExecutor()
+    try:
+        nodes = build_nodes(opts.nodes or NODE_NAMES, params_dir=opts.params_dir)
+        for n in nodes:
+            executor.add_node(n)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+    finally:
+        executor.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
