@@ -61,9 +61,12 @@ def main(args=None):
     rclpy.init(args=args)
     user = rclpy.utilities.remove_ros_args(args)[1:]
     p = argparse.ArgumentParser(prog="fps-compose", description=__doc__.splitlines()[0])
-    p.add_argument("nodes", nargs="*", default=list(NODE_NAMES), choices=list(NODE_NAMES) + [[]])
+    p.add_argument("nodes", nargs="*", help=f"nodes to run (default all): {' '.join(NODE_NAMES)}")
     p.add_argument("--params-dir", default=None)
     opts = p.parse_args(user)
+    unknown = [n for n in opts.nodes if n not in NODE_NAMES]
+    if unknown:
+        p.error(f"unknown nodes {unknown}; choose from {list(NODE_NAMES)}")
     nodes = []
     executor = SingleThreadedExecutor()
     try:

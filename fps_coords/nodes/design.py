@@ -1,6 +1,6 @@
 """Design node: publishes a design file's field, targets and guide stars, latched.
 
-Parameters: ``design_file`` (path; default the shipped example ``config/examples/apo_example.yaml``).
+Parameters: ``design_file`` (path; "" or default: the shipped example ``config/examples/apo_example.yaml``).
 Changing ``design_file`` at run time loads and republishes the new design (a file that does not
 load is vetoed).
 """
@@ -22,7 +22,7 @@ def default_design_file():
 
 def _loadable(path):
     try:
-        design_columns(path)
+        design_columns(path or default_design_file())
         return True
     except (FPSError, OSError, ValueError):
         return False
@@ -45,6 +45,7 @@ class DesignNode(FPSNode):
                 self.publish_design(p.value)
 
     def publish_design(self, path):
+        path = path or default_design_file()
         try:
             field, targets, guide = design_columns(path)
         except (FPSError, OSError, ValueError) as exc:

@@ -1,0 +1,11 @@
+# Simulated guide cameras: the "true" sky. true_scale 0.0 = the site's scale; rotation deg;
+# offsets mm in the wok; noise_pix: Gaussian centroid noise; seed: noise seed.
+/**:
+  ros__parameters:
+    site: APO
+    true_scale: 0.0
+    rotation: 0.0
+    offset_x: 0.0
+    offset_y: 0.0
+    noise_pix: 0.05
+    seed: 0

@@ -1,0 +1,13 @@
+# Guider node (fps_coords.nodes.logic.GuiderModel). default_scale 0.0 = the site's scale.
+/**:
+  ros__parameters:
+    site: APO
+    default_scale: 0.0
+    min_stars: 4
+    max_rms_mm: 0.05
+    max_jump_ppm: 2000.0
+    min_points: 3
+    max_age_s: 600.0
+    recency_s: 120.0
+    clip_sigma: 3.0
+    max_step_ppm: 100.0
