@@ -1,0 +1,62 @@
+"""Helpers of the node integration tests: a test node in its own rclpy Context that publishes
+/clock (sim time from a chosen UTC start) and records the suite's topics; deadline loops."""
+
+import os
+import sys
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rosgraph_msgs.msg import Clock
+
+from fps_msgs_py.stamps import ns_to_stamp, stamp_to_ns
+from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DIAGNOSTICS, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS,
+                                WOK_TARGETS)
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
+
+RECORDED = (BORESIGHT, WOK_TARGETS, ROBOT_COMMANDS, ROBOT_STATUS, GUIDER_SCALE, DIAGNOSTICS)
+
+
+class Probe:
+    """Own context + node + executor; ``msgs[topic name]`` lists every message received."""
+
+    def __init__(self, start_ns=None, name="probe"):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.msgs = {t.name: [] for t in RECORDED}
+        for t in RECORDED:
+            self.node.create_subscription(t.msg_type, t.name, self.msgs[t.name].append, t.qos)
+        self.start_ns = start_ns
+        self.wall0 = time.monotonic_ns()
+        if start_ns is not None:
+            self.clock_pub = self.node.create_publisher(Clock, CLOCK_TOPIC.name, 10)
+            self.node.create_timer(0.02, self.publish_clock)
+
+    def sim_ns(self):
+        return self.start_ns + (time.monotonic_ns() - self.wall0)
+
+    def publish_clock(self):
+        self.clock_pub.publish(Clock(clock=ns_to_stamp(self.sim_ns())))
+
+    def spin_until(self, predicate, timeout, what):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            value = predicate()
+            if value:
+                return value
+            self.executor.spin_once(timeout_sec=0.05)
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    def by_stamp(self, topic):
+        return {stamp_to_ns(m.header.stamp): m for m in self.msgs[topic.name]}
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
