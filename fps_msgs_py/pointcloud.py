@@ -37,27 +37,20 @@ from .errors import MessageError
 HI_SUFFIX = "_hi"
 LO_SUFFIX = "_lo"
 
+_NUMPY_TYPE_OF_NAME = {
+    "INT8": np.int8,
+    "UINT8": np.uint8,
+    "INT16": np.int16,
+    "UINT16": np.uint16,
+    "INT32": np.int32,
+    "UINT32": np.uint32,
+    "FLOAT32": np.float32,
+    "FLOAT64": np.float64,
+}
 #: PointField datatype code -> numpy type (byte order added when used).
-POINT_FIELD_TYPES = {
-    PointField.INT8: np.dtype(np.int8),
-    PointField.UINT8: np.dtype(np.uint8),
-    PointField.INT16: np.dtype(np.int16),
-    PointField.UINT16: np.dtype(np.uint16),
-    PointField.INT32: np.dtype(np.int32),
-    PointField.UINT32: np.dtype(np.uint32),
-    PointField.FLOAT32: np.dtype(np.float32),
-    PointField.FLOAT64: np.dtype(np.float64),
-}
-POINT_FIELD_TYPE_NAMES = {
-    PointField.INT8: "INT8",
-    PointField.UINT8: "UINT8",
-    PointField.INT16: "INT16",
-    PointField.UINT16: "UINT16",
-    PointField.INT32: "INT32",
-    PointField.UINT32: "UINT32",
-    PointField.FLOAT32: "FLOAT32",
-    PointField.FLOAT64: "FLOAT64",
-}
+POINT_FIELD_TYPES = {getattr(PointField, name): np.dtype(t) for name, t in _NUMPY_TYPE_OF_NAME.items()}
+#: PointField datatype code -> its constant's name, for messages.
+POINT_FIELD_TYPE_NAMES = {getattr(PointField, name): name for name in _NUMPY_TYPE_OF_NAME}
 _DATATYPE_OF = {(dt.kind, dt.itemsize): code for code, dt in POINT_FIELD_TYPES.items()}
 _DATATYPE_OF[("b", 1)] = PointField.UINT8
 _MASK_32 = np.uint64(0xFFFFFFFF)
@@ -332,9 +325,7 @@ def _default_dtype(fields):
                     names.append(stem)
                     formats.append(np.int64 if f.count == 1 else (np.int64, (f.count,)))
                 continue
-        base = POINT_FIELD_TYPES.get(f.datatype)
-        if base is None:  # _message_wire has already rejected it; keep the message consistent anyway
-            raise MessageError(f"field {f.name!r}: unknown PointField datatype {f.datatype}")
+        base = POINT_FIELD_TYPES[f.datatype]  # _message_wire has rejected unknown datatypes
         names.append(f.name)
         formats.append(base if f.count == 1 else (base, (f.count,)))
     return np.dtype({"names": names, "formats": formats})
