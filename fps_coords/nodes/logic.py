@@ -129,8 +129,8 @@ class FieldLogic:
         flags[np.asarray(targets["positioner_id"]) < 0] |= int(WokTargetFlags.UNASSIGNED)
         return dict(field_id=np.full(n, int(boresight_row["field_id"]), np.int32),
                     catalog_id=np.asarray(targets["catalog_id"]), positioner_id=np.asarray(targets["positioner_id"]),
-                    fiber_type=np.asarray(targets["fiber_type"]), x_wok=np.asarray(x, float).reshape(n),
-                    y_wok=np.asarray(y, float).reshape(n),
+                    fiber_type=np.asarray(targets["fiber_type"]), x_wok=np.array(x, float).reshape(n),
+                    y_wok=np.array(y, float).reshape(n),
                     # The library's wok frame is planar (x, y); z is not modelled yet.
                     z_wok=np.zeros(n), flags=flags)
 
@@ -173,8 +173,8 @@ class RobotLogic:
         rows = np.fromiter((index.get(int(p), -1) for p in pid), np.int64, len(pid))
         unknown = sorted(set(pid[(rows < 0) & (pid >= 0)].tolist()))
         assigned = np.flatnonzero(rows >= 0)
-        _, first = np.unique(rows[assigned], return_index=True)
-        duplicate = sorted(set(pid[assigned].tolist()) - set(pid[assigned[first]].tolist())) if len(assigned) else []
+        _, first, counts = np.unique(rows[assigned], return_index=True, return_counts=True)
+        duplicate = sorted(pid[assigned[first[counts > 1]]].tolist())
         take = assigned[first]
         if len(take):
             r = rows[take]
