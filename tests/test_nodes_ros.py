@@ -1,0 +1,133 @@
+"""Node adapters in-process (own rclpy Context, one executor): parameter validation, immediate
+field changes, warn-once, bad / stale input reported on /diagnostics without a crash."""
+
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from fps_coords import Instrument  # noqa: E402
+from fps_coords.nodes.design import DesignNode  # noqa: E402
+from fps_coords.nodes.logic import FieldLogic, PointingLogic, design_columns  # noqa: E402
+from fps_coords.nodes.design import default_design_file  # noqa: E402
+from fps_coords.nodes.pointing import PointingNode  # noqa: E402
+from fps_coords.nodes.robot import RobotNode  # noqa: E402
+from fps_coords.times import jd_to_unix_ns, utc_jd  # noqa: E402
+from fps_msgs_py.topics import BORESIGHT, DESIGN_FIELD, DIAGNOSTICS, ROBOT_COMMANDS, WOK_TARGETS  # noqa: E402
+
+
+@pytest.fixture
+def ros():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    nodes = []
+
+    def add(node):
+        nodes.append(node)
+        ex.add_node(node)
+        return node
+
+    def spin_until(pred, timeout, what):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if pred():
+                return
+            ex.spin_once(timeout_sec=0.05)
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    probe = add(rclpy.create_node("probe", context=ctx))
+    try:
+        yield ctx, add, probe, spin_until
+    finally:
+        ex.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _results(node, **values):
+    return [r.successful for r in node.set_parameters([Parameter(k, value=v) for k, v in values.items()])]
+
+
+def test_parameters_validated(ros):
+    ctx, add, _, _ = ros
+    p = add(PointingNode(context=ctx))
+    assert _results(p, rate_hz=-1.0) == [False]
+    assert _results(p, dec=95.0) == [False]
+    assert _results(p, site="Mars") == [False]
+    assert _results(p, rate_hz=10.0) == [True] and p.param("rate_hz") == 10.0
+    assert p.param("altitude_limit") == 30.0  # the site's
+    r = add(RobotNode(context=ctx))
+    assert _results(r, park_beta=400.0) == [False]
+    assert _results(r, park_beta=170.0) == [True] and r.logic.park_beta == 170.0
+    d = add(DesignNode(context=ctx))
+    assert _results(d, design_file="/nonexistent.yaml") == [False]
+
+
+class _Spy:
+    def __init__(self):
+        self.warnings = []
+
+    def warning(self, msg, *a, **k):
+        self.warnings.append(msg)
+
+    info = error = debug = lambda self, *a, **k: None
+
+
+def test_pointing_field_change_at_once_and_warns_once(ros):
+    ctx, add, probe, spin_until = ros
+    got = []
+    probe.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, got.append, BORESIGHT.qos)
+    pub = probe.create_publisher(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, DESIGN_FIELD.qos)
+    p = add(PointingNode(context=ctx, parameter_overrides=[Parameter("rate_hz", value=0.01),
+                                                           Parameter("altitude_limit", value=89.9)]))
+    spy = _Spy()
+    p._logger = spy
+    spin_until(lambda: pub.get_subscription_count() > 0 and BORESIGHT.name in dict(probe.get_topic_names_and_types()),
+               10.0, "discovery")
+    row = dict(field_id=[7], design_id=[1], site_code=[0], ra=[40.0], dec=[10.0], position_angle=[5.0], jd_start=[0.0])
+    pub.publish(DESIGN_FIELD.to_msg(row, 1))
+    spin_until(lambda: any(BORESIGHT.from_msg(m)[0]["field_id"] == 7 for m in got), 10.0, "boresight of field 7")
+    b = BORESIGHT.from_msg(got[-1])[0]
+    t = got[-1].header.stamp.sec * 10**9 + got[-1].header.stamp.nanosec
+    ref = PointingLogic("APO", 89.9).compute(field_id=7, ra=40.0, dec=10.0, position_angle=5.0, time_ns=t)
+    assert b["alt"] == pytest.approx(ref["alt"], abs=1e-9) and b["flags"] == ref["flags"] != 0
+    for _ in range(3):
+        p.tick()
+    assert len(spy.warnings) == 1  # below the limit: warned once, not every tick
+
+
+def test_robot_bad_and_stale_input_reported(ros):
+    ctx, add, probe, spin_until = ros
+    cmds, diags = [], []
+    probe.create_subscription(ROBOT_COMMANDS.msg_type, ROBOT_COMMANDS.name, cmds.append, ROBOT_COMMANDS.qos)
+    probe.create_subscription(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, diags.append, DIAGNOSTICS.qos)
+    pub = probe.create_publisher(WOK_TARGETS.msg_type, WOK_TARGETS.name, WOK_TARGETS.qos)
+    add(RobotNode(context=ctx))
+    spin_until(lambda: pub.get_subscription_count() > 0 and ROBOT_COMMANDS.name in
+               dict(probe.get_topic_names_and_types()), 10.0, "discovery")
+
+    def names():
+        return [s.name for m in diags for s in m.status]
+
+    field, targets, _ = design_columns(default_design_file())
+    t = jd_to_unix_ns(*utc_jd("2026-12-14T04:00:00"))
+    row = PointingLogic("APO").compute(field_id=1, ra=35.0, dec=20.0, position_angle=12.0, time_ns=t)
+    wok = FieldLogic(Instrument("APO")).compute(targets, row, t)
+    bad = WOK_TARGETS.to_msg(wok, t)
+    bad.header.frame_id = "focal"
+    pub.publish(bad)
+    spin_until(lambda: "robot: bad_wok_targets" in names(), 10.0, "bad_wok_targets diagnostic")
+    pub.publish(WOK_TARGETS.to_msg(wok, t))
+    spin_until(lambda: len(cmds) == 1, 10.0, "commands")
+    pub.publish(WOK_TARGETS.to_msg(wok, t - 10**9))
+    spin_until(lambda: "robot: stale_wok_targets" in names(), 10.0, "stale_wok_targets diagnostic")
+    assert len(cmds) == 1
+    pub.publish(WOK_TARGETS.to_msg(wok, t + 10**9))
+    spin_until(lambda: len(cmds) == 2, 10.0, "commands after the stale input")
+    assert np.isfinite(np.frombuffer(cmds[-1].position)).all()
