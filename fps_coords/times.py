@@ -74,7 +74,13 @@ def unix_ns_to_jd(ns):
 
 
 def jd_to_unix_ns(jd1, jd2=0.0):
-    """Unix time (integer nanoseconds) of a two-part UTC JD (inverse of unix_ns_to_jd)."""
-    day = (jd1 - 2440587.5) + jd2
-    whole = np.floor(day)
-    return int(whole) * 86_400_000_000_000 + int(round((day - whole) * 86_400_000_000_000))
+    """Unix time (integer nanoseconds) of a two-part UTC JD (inverse of unix_ns_to_jd).
+
+    Each part is converted separately (``jd1 - 2440587.5`` is exact for the half-integer first
+    part ERFA produces), so no precision is lost by adding the parts as floats first.
+    """
+    from fractions import Fraction
+
+    day_ns = 86_400_000_000_000
+    total = (Fraction(float(jd1)) - Fraction(2440587.5) + Fraction(float(jd2))) * day_ns
+    return round(total)

@@ -182,3 +182,10 @@ def test_boresight_parallactic_angle_is_hd2pa_of_observed_place():
     assert b.alt == pytest.approx(place.alt, abs=1e-12)
     # hour angle sign: a field east of the meridian has HA < 0 and q < 0 in the north... here just consistency
     assert np.sign(b.hour_angle) == np.sign(b.parallactic_angle) or abs(b.hour_angle) < 1e-6
+
+
+def test_unix_ns_round_trip_is_exact():
+    rng = np.random.default_rng(21)
+    for ns in rng.integers(1_600_000_000_000_000_000, 2_000_000_000_000_000_000, 200, dtype=np.int64).tolist():
+        assert fc.times.jd_to_unix_ns(*fc.times.unix_ns_to_jd(ns)) == ns
+    assert fc.times.unix_ns_to_jd(0) == (2440587.5, 0.0)
