@@ -10,14 +10,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 
 from fps_msgs_py.stamps import ns_to_stamp, stamp_to_ns
-from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DIAGNOSTICS, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS,
+from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DIAGNOSTICS, GUIDER_EXPECTED, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS,
                                 WOK_TARGETS)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-RECORDED = (BORESIGHT, WOK_TARGETS, ROBOT_COMMANDS, ROBOT_STATUS, GUIDER_SCALE, DIAGNOSTICS)
+RECORDED = (BORESIGHT, WOK_TARGETS, ROBOT_COMMANDS, ROBOT_STATUS, GUIDER_SCALE, GUIDER_EXPECTED, DIAGNOSTICS)
 
 
 class Probe:

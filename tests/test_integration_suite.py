@@ -17,7 +17,7 @@ from fps_coords.sky import boresight  # noqa: E402
 from fps_coords.times import jd_to_unix_ns, unix_ns_to_jd, utc_jd  # noqa: E402
 from fps_msgs_py.flags import RobotFlags, WokTargetFlags  # noqa: E402
 from fps_msgs_py.joints import joint_state_to_angles  # noqa: E402
-from fps_msgs_py.topics import BORESIGHT, DIAGNOSTICS, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS, WOK_TARGETS  # noqa: E402
+from fps_msgs_py.topics import BORESIGHT, DIAGNOSTICS, GUIDER_EXPECTED, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS, WOK_TARGETS  # noqa: E402
 from launch_scripts.launch_suite import launch  # noqa: E402
 
 EXAMPLE = __import__("fps_coords.nodes.design", fromlist=["default_design_file"]).default_design_file()
@@ -149,6 +149,27 @@ def test_guider_converges_to_camera_truth(suite):
     # ... and the field node uses it: wok radii scale by default / applied
     last = GUIDER_SCALE.from_msg(probe.msgs[GUIDER_SCALE.name][-1])[0]
     assert abs(last["rotation"] - 0.002) < 5e-4
+
+
+def test_guider_expected_pixels_equal_library(suite):
+    s, probe, doc, _ = suite
+    guide = read_design(EXAMPLE)[2]
+    t = probe.spin_until(lambda: sorted(probe.by_stamp(GUIDER_EXPECTED).keys() & probe.by_stamp(BORESIGHT).keys()),
+                         20.0, "guider expected pixels")[-1]
+    exp = GUIDER_EXPECTED.from_msg(probe.by_stamp(GUIDER_EXPECTED)[t])
+    brow = BORESIGHT.from_msg(probe.by_stamp(BORESIGHT)[t])[0]
+    assert len(exp) == len(guide) == 28 and sorted(set(exp["gfa_id"].tolist())) == [1, 2, 3, 4, 5, 6]
+    assert np.array_equal(exp["catalog_id"], guide["catalog_id"])
+    scales = {INST.site.scale} | {float(GUIDER_SCALE.from_msg(m)[0]["applied_scale"])
+                                  for m in probe.msgs[GUIDER_SCALE.name]}
+    best = math.inf
+    for scale in scales:
+        obs = INST.observation(ra=doc["ra"], dec=doc["dec"], position_angle=doc["position_angle"],
+                               time=unix_ns_to_jd(t), scale=scale, boresight=boresight_from_row(brow))
+        x, y, ok = INST.convert(guide["ra"], guide["dec"], from_frame="icrs", to_frame="guide", observation=obs,
+                                gfa=guide["gfa_id"], epoch=guide["epoch"])
+        best = min(best, float(np.max(np.hypot(x - exp["x_pix"], y - exp["y_pix"]))))
+    assert best < 1e-6, f"expected pixels differ from the library by {best} pix"
 
 
 def test_restarted_node_picks_up_latched_design(suite):
