@@ -427,6 +427,10 @@ def test_clearance_agrees_with_full_check(apo):
     for k in (3, 99, 311):
         assert each[k] == pytest.approx(apo.clearance(alpha, beta, k, ca[k], cb[k]), abs=TOL)
     assert apo.clearance(alpha, beta, 5, np.nan, 10.0) == -np.inf
+    ca[[3, 99]] = np.nan, 0.0
+    cb[99] = 190.0  # beta out of range
+    each = apo.clearance_each(alpha, beta, ca, cb, robots=[99, 3, 311])
+    assert each[0] == each[1] == -np.inf and np.isfinite(each[2])
 
 
 # --------------------------------------------------------------------------- resolution
