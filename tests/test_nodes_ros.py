@@ -131,3 +131,23 @@ def test_robot_bad_and_stale_input_reported(ros):
     pub.publish(WOK_TARGETS.to_msg(wok, t + 10**9))
     spin_until(lambda: len(cmds) == 2, 10.0, "commands after the stale input")
     assert np.isfinite(np.frombuffer(cmds[-1].position)).all()
+
+
+def test_design_latched_for_late_subscriber_and_republished_on_change(ros, tmp_path):
+    from fps_coords.design import read_design, write_design
+    from fps_msgs_py.topics import DESIGN_TARGETS
+
+    ctx, add, probe, spin_until = ros
+    doc, targets, guide = read_design(default_design_file())
+    other = write_design(str(tmp_path), "other", site="APO", field_id=42, design_id=9, ra=doc["ra"], dec=doc["dec"],
+                         position_angle=doc["position_angle"], time=doc["time"], targets=targets[:10],
+                         guide_stars=guide)
+    d = add(DesignNode(context=ctx))
+    fields, tg = [], []
+    probe.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, fields.append, DESIGN_FIELD.qos)  # late
+    probe.create_subscription(DESIGN_TARGETS.msg_type, DESIGN_TARGETS.name, tg.append, DESIGN_TARGETS.qos)
+    spin_until(lambda: fields and tg, 10.0, "the latched design")
+    assert DESIGN_FIELD.from_msg(fields[-1])[0]["field_id"] == 1 and len(DESIGN_TARGETS.from_msg(tg[-1])) == 500
+    assert _results(d, design_file=other) == [True]
+    spin_until(lambda: DESIGN_FIELD.from_msg(fields[-1])[0]["field_id"] == 42, 10.0, "the new design")
+    spin_until(lambda: len(DESIGN_TARGETS.from_msg(tg[-1])) == 10, 10.0, "the new targets")
