@@ -332,6 +332,7 @@ class CollisionModel:
                              f"{int(r.positioner_id[k])} must be finite with beta in [0, 180]")
         self._kin = dict(alpha_length=r.alpha_length, alpha_offset=r.alpha_offset, beta_offset=r.beta_offset)
         self._frame = dict(origin=r.origin, x_hat=r.x_hat, y_hat=r.y_hat, offset=r.offset)
+        self._fiber_x = np.stack([np.zeros(n), self.segment_length])  # (2, N) beta axis, segment end
         self._build_pairs()
 
     def __repr__(self):
@@ -367,6 +368,9 @@ class CollisionModel:
         nf = len(self.fiducial_xy)
         self._obs_start = np.concatenate([self.fiducial_xy, g0])
         self._obs_dir = np.concatenate([np.zeros_like(self.fiducial_xy), gu])
+        self._element_template = np.zeros((4, n + len(self._obs_start)))
+        self._element_template[:2, n:] = self._obs_start.T
+        self._element_template[2:, n:] = self._obs_dir.T
         self._pi = np.concatenate([self.robot_pairs[:, 0], self.fiducial_pairs[:, 0], self.gfa_pairs[:, 0]])
         self._pj = np.concatenate([self.robot_pairs[:, 1], n + self.fiducial_pairs[:, 1],
                                    n + nf + self.gfa_pairs[:, 1]])
@@ -401,18 +405,17 @@ class CollisionModel:
 
     def _segments(self, alpha, beta, idx=None):
         """(sx, sy, ux, uy, valid): beta-axis wok position and segment vector (mm) of robots idx."""
+        # beta axis = beta-arm frame point (0, 0); segment end = (L, 0): one call for both.
         if idx is None:
-            kin, frame, length = self._kin, self._frame, self.segment_length
+            kin, frame, fx = self._kin, self._frame, self._fiber_x
         else:
             kin = {k: v[idx] for k, v in self._kin.items()}
             frame = {k: v[idx] for k, v in self._frame.items()}
-            length = self.segment_length[idx]
-        # beta axis = beta-arm frame point (0, 0); segment end = (L, 0).
-        fx = np.stack([np.zeros_like(length), length])
+            fx = self._fiber_x[:, idx]
         tx, ty, ok = positioner_to_tangent(alpha, beta, fiber_x=fx, fiber_y=0.0, **kin)
         wx, wy, _ = tangent_to_wok(tx, ty, **frame)
-        valid = ok[0] & np.isfinite(wx).all(0) & np.isfinite(wy).all(0)
-        return wx[0], wy[0], wx[1] - wx[0], wy[1] - wy[0], valid
+        # ok: finite and beta in range (a finite tangent point stays finite in the wok)
+        return wx[0], wy[0], wx[1] - wx[0], wy[1] - wy[0], ok[0] & ok[1]
 
     def beta_segments(self, alpha, beta):
         """Beta-arm collision segments of all robots: (start (N, 2), end (N, 2), valid (N,)).
@@ -427,10 +430,13 @@ class CollisionModel:
         return start, start + np.stack([ux, uy], -1), valid
 
     def _element_segments(self, alpha, beta):
+        """(sx, sy, ux, uy, valid): start and vector of every element (robots, then fiducials,
+        then GFAs), mm; ``valid`` (N,) for the robots."""
         sx, sy, ux, uy, valid = self._segments(alpha, beta)
-        o, d = self._obs_start, self._obs_dir
-        return (np.concatenate([sx, o[:, 0]]), np.concatenate([sy, o[:, 1]]),
-                np.concatenate([ux, d[:, 0]]), np.concatenate([uy, d[:, 1]]), valid)
+        seg = self._element_template.copy()
+        n = self.n_robots
+        seg[0, :n], seg[1, :n], seg[2, :n], seg[3, :n] = sx, sy, ux, uy
+        return seg[0], seg[1], seg[2], seg[3], valid
 
     def _pair_distance(self, sx, sy, ux, uy, p, q):
         return _segment_distance_xy(sx[p], sy[p], ux[p], uy[p], sx[q], sy[q], ux[q], uy[q])
@@ -463,10 +469,12 @@ class CollisionModel:
         dx = mx[pi] - mx[pj]
         dy = my[pi] - my[pj]
         near = np.flatnonzero(dx * dx + dy * dy < self._pair_reach2)
-        p, q = pi[near], pj[near]
-        sep = self._pair_distance(sx, sy, ux, uy, p, q) - self._pair_buffer[near]
-        hit = sep < 0.0
-        k, sep = near[hit], sep[hit]
+        if len(near):
+            sep = self._pair_distance(sx, sy, ux, uy, pi[near], pj[near]) - self._pair_buffer[near]
+            hit = sep < 0.0
+            k, sep = near[hit], sep[hit]
+        else:
+            k, sep = near, np.zeros(0)
         k1, k2 = self._n_rr, self._n_rr + self._n_rf
         rr, rf = k < k1, (k >= k1) & (k < k2)
         rg = k >= k2
