@@ -36,10 +36,14 @@ def pytest_configure(config):
     if "ROS_LOG_DIR" not in os.environ:
         _log_dir = tempfile.mkdtemp(prefix="fps-roslog-")
         os.environ["ROS_LOG_DIR"] = _log_dir
-    if domain_coordinator is not None and "ROS_DOMAIN_ID" not in os.environ:
+    # xdist workers inherit the controller's environment, so a domain the controller claimed
+    # (marked by _FPS_DOMAIN_CLAIMED_BY) is not the user's choice: each worker claims its own.
+    inherited = os.environ.get("_FPS_DOMAIN_CLAIMED_BY") not in (None, str(os.getpid()))
+    if domain_coordinator is not None and ("ROS_DOMAIN_ID" not in os.environ or inherited):
         # Holds TCP port 32768 + id bound until the session ends.
         _claim = domain_coordinator.domain_id()
         os.environ["ROS_DOMAIN_ID"] = str(_claim.__enter__())
+        os.environ["_FPS_DOMAIN_CLAIMED_BY"] = str(os.getpid())
 
 
 def pytest_unconfigure(config):
