@@ -34,6 +34,24 @@ closed-form segment-segment distance of :func:`segment_distance`.
 Angles are *commanded* alpha, beta (deg), arrays aligned with the :class:`RobotTable` order
 (sorted by positioner id). A robot pose that is non-finite or has beta outside [0, 180] is
 *invalid*: it is never declared clean (its geometry, when finite, is still checked).
+
+Entry points (:class:`CollisionModel`, built once per wok):
+
+* :meth:`~CollisionModel.check` (alias ``collided``): a :class:`CollisionReport`.
+* :meth:`~CollisionModel.resolve`: send losing robots to their fallback pose (default folded,
+  alpha 0 / beta 180) until clean, or (``mode="refuse"``) only report; a :class:`Resolution`
+  with per-robot ``lost`` / ``reason`` (:class:`Conflict`) / conflicting element. Rank: assigned
+  before unassigned, then higher priority, then lower positioner id.
+* :meth:`~CollisionModel.clearance` (one robot, many candidate poses) and
+  :meth:`~CollisionModel.clearance_each` (every robot alone at a candidate pose) against the
+  current poses of the others: for design generators.
+
+What the shipped metrology gives (tests/test_collision.py checks it): the folded wok is clean
+with the default buffers on both woks (closest folded pair 6.99 mm apart after buffers at APO,
+7.30 mm at LCO; closest robot-fiducial 12.1 mm; it stays clean up to a uniform robot buffer of
+~7.08 mm APO / ~7.23 mm LCO). No robot can reach a GFA *chip edge*: the edges are >= 61.6 mm
+from every alpha axis and a capsule reaches <= 24.2 mm, so GFA collisions only appear with
+``gfa_edge_distance`` / ``gfa_half_length`` describing something nearer, such as the housing.
 """
 
 import enum
@@ -73,7 +91,7 @@ class Conflict(enum.IntEnum):
     """Why a robot lost its target or is flagged (``reason`` of :class:`Resolution`)."""
 
     NONE = 0  #: no conflict.
-    ROBOT = 1  #: collides with a robot ranked above it (conflict: that robot's positioner id).
+    ROBOT = 1  #: collides with another robot (when moved: one ranked above it); conflict: its positioner id.
     FOLDED_ROBOT = 2  #: collides with a robot at its fallback pose, which cannot move further.
     FIDUCIAL = 3  #: collides with a fiducial (conflict: the fiducial id).
     GFA = 4  #: collides with a GFA (conflict: the GFA id).
@@ -378,8 +396,9 @@ class CollisionModel:
         elem_half = np.concatenate([self.segment_length / 2, np.zeros(nf), np.hypot(gu[:, 0], gu[:, 1]) / 2])
         self._pair_buffer = elem_buf[self._pi] + elem_buf[self._pj]
         # Bounding circles (centre = segment midpoint, radius = half length): a pair whose
-        # circles are farther apart than the buffers cannot collide.
-        self._pair_reach2 = (elem_half[self._pi] + elem_half[self._pj] + self._pair_buffer) ** 2
+        # circles are farther apart than the buffers cannot collide. The 1e-3 mm covers the
+        # length change of a segment through axes orthonormal only to 1e-6 (<= 3e-5 mm).
+        self._pair_reach2 = (elem_half[self._pi] + elem_half[self._pj] + self._pair_buffer + 1e-3) ** 2
         self._n_rr = len(self.robot_pairs)
         self._n_rf = len(self.fiducial_pairs)
         # Directed pairs (robot k -> element j, both directions of robot pairs), sorted by k,
