@@ -59,18 +59,16 @@ def node_command(name, params=None, params_dir=None, python=None):
 
 
 def compose_command(names, params=None, params_dir=None, python=None):
-    """argv of the composition process (every node on one SingleThreadedExecutor)."""
+    """argv of the composition process (every node on one SingleThreadedExecutor); per-node
+    ``params`` travel as JSON and become each node's own parameter overrides."""
+    import json
+
     cmd = [python or sys.executable, "-m", "fps_coords.nodes.compose", *names]
     if params_dir is not None:
         cmd += ["--params-dir", params_dir]
-    # Composition overrides apply to every node (a ROS -p rule is global in one process).
-    merged = {}
-    for per_node in (params or {}).values():
-        merged.update(per_node)
-    if merged:
-        cmd += ["--ros-args"]
-        for k, v in merged.items():
-            cmd += ["-p", f"{k}:={format_value(v)}"]
+    params = {n: v for n, v in (params or {}).items() if v}
+    if params:
+        cmd += ["--params-json", json.dumps(params)]
     return cmd
 
 
@@ -192,6 +190,9 @@ def main(argv=None):
     p.add_argument("-p", "--param", action="append", default=[], help="[node.]name=value override")
     opts = p.parse_args(argv)
     nodes = opts.nodes or list(NODE_NAMES)
+    unknown = [n for n in nodes if n not in NODE_NAMES]
+    if unknown:
+        p.error(f"unknown nodes {unknown}; choose from {list(NODE_NAMES)}")
     stop = threading.Event()
     received = []
 

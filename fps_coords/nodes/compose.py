@@ -1,12 +1,13 @@
 """Composition: several fps_coords nodes in one process on one SingleThreadedExecutor.
 
 ``python -m fps_coords.nodes.compose [--params-dir DIR] design pointing field robot ...``
-(default: all nodes). Parameters come from ``<params-dir>/<node>.yaml`` (the ``/**`` section)
-and ``--ros-args -p`` overrides apply to every node.
+(default: all nodes). Parameters come from ``<params-dir>/<node>.yaml`` (the ``/**`` section),
+then ``--params-json '{"<node>": {"<name>": value}}'``; ``--ros-args -p`` rules apply to every node.
 """
 
 import argparse
 import importlib
+import json
 import os
 import sys
 
@@ -63,6 +64,7 @@ def main(args=None):
     p = argparse.ArgumentParser(prog="fps-compose", description=__doc__.splitlines()[0])
     p.add_argument("nodes", nargs="*", help=f"nodes to run (default all): {' '.join(NODE_NAMES)}")
     p.add_argument("--params-dir", default=None)
+    p.add_argument("--params-json", default="{}", help='per-node overrides, {"pointing": {"rate_hz": 2.0}}')
     opts = p.parse_args(user)
     unknown = [n for n in opts.nodes if n not in NODE_NAMES]
     if unknown:
@@ -70,7 +72,7 @@ def main(args=None):
     nodes = []
     executor = SingleThreadedExecutor()
     try:
-        nodes = build_nodes(opts.nodes or NODE_NAMES, params_dir=opts.params_dir)
+        nodes = build_nodes(opts.nodes or NODE_NAMES, json.loads(opts.params_json), params_dir=opts.params_dir)
         for n in nodes:
             executor.add_node(n)
         executor.spin()
