@@ -7,7 +7,9 @@ design's time, so the field is up).
 Latency is measured in a probe process as (receive time of /fps/robot/commands) - (receive time
 of the /fps/boresight with the same stamp); both travel the same loopback path, so this is the
 pointing -> field -> robot pipeline time. CPU per update: utime + stime of each process
-(/proc/<pid>/stat) over the window divided by the number of boresights.
+(/proc/<pid>/stat) over the window divided by the number of boresights. It includes each
+process's idle cost (DDS housekeeping, the 50 Hz /clock of sim time); the design node does no
+per-update work, so its figure is that idle baseline.
 """
 
 import argparse
@@ -88,6 +90,7 @@ def main():
         print(f"rate {rate:g} Hz: {len(lat)} updates, boresight -> 500 robot commands latency median "
               f"{np.median(lat):.1f} ms, p99 {np.percentile(lat, 99):.1f} ms, max {lat.max():.1f} ms")
         print("  CPU per update (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items()) + f"  exit codes {codes}")
+        print(f"  (design = idle baseline: {cpu['design']:.1f} ms per update interval)")
 
 
 if __name__ == "__main__":
