@@ -41,7 +41,7 @@ setup(
     long_description_content_type="text/markdown",
     license="BSD-3-Clause",
     python_requires=">=3.10",
-    packages=find_packages(include=["fps_coords", "fps_coords.*", "fps_msgs_py", "fps_msgs_py.*"]),
+    packages=find_packages(include=["fps_coords", "fps_coords.*", "fps_msgs_py", "fps_msgs_py.*", "launch_scripts"]),
     package_data={"fps_msgs_py": ["*.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
@@ -68,6 +68,14 @@ setup(
     entry_points={
         "console_scripts": [
             "fps-coords = fps_coords.cli:main",
+            "fps-design-node = fps_coords.nodes.design:main",
+            "fps-pointing-node = fps_coords.nodes.pointing:main",
+            "fps-field-node = fps_coords.nodes.field:main",
+            "fps-robot-node = fps_coords.nodes.robot:main",
+            "fps-guider-node = fps_coords.nodes.guider:main",
+            "fps-camera-node = fps_coords.nodes.camera:main",
+            "fps-compose = fps_coords.nodes.compose:main",
+            "fps-launch = launch_scripts.launch_suite:main",
         ],
     },
 )
