@@ -22,6 +22,7 @@ any two frames in one call.
 """
 
 from .calibration import FIBERS, load_metrology
+from .collision import CollisionModel, Conflict, segment_distance
 from .errors import CalibrationError, ConfigurationError, FPSError, InputError
 from .field import field_to_observed, observed_to_field
 from .focal import field_to_focal, focal_to_field
@@ -38,7 +39,7 @@ from .wok import focal_to_wok, wok_to_focal
 __version__ = "0.1.0"
 
 __all__ = [
-    "AstrometryContext", "Boresight", "CalibrationError", "ConfigurationError", "FIBERS", "FPSError", "FRAMES",
+    "AstrometryContext", "Boresight", "CalibrationError", "CollisionModel", "Conflict", "segment_distance", "ConfigurationError", "FIBERS", "FPSError", "FRAMES",
     "IERSRangeWarning", "InputError", "Instrument", "Observation", "Site", "WAVELENGTHS", "boresight",
     "field_to_focal", "field_to_observed", "focal_to_field", "focal_to_wok", "get_site", "guide_to_tangent",
     "icrs_to_observed", "load_metrology", "observed_to_field", "observed_to_icrs", "positioner_to_tangent",

@@ -40,8 +40,42 @@ def random_poses(instrument, idx, fiber, rng, margin=0.05):
     return alpha, beta, ok
 
 
+def default_collision_model(instrument, margin=0.0):
+    """The collision model with the robot node's defaults (GFA housing, 2 mm robot buffers).
+
+    ``margin`` (mm) is added to every buffer: designs are made with a 0.1 mm margin so that they
+    stay collision-free as the targets drift over the wok during an observation (tens of um an hour).
+    """
+    from .collision import CollisionModel
+
+    return CollisionModel(instrument.metrology, buffer=2.0 + margin, fiducial_buffer=1.5 + margin,
+                          gfa_buffer=2.0 + margin, gfa_edge_distance=51.8, gfa_half_length=56.5)
+
+
+def _untangle(inst, chosen, fiber, alpha, beta, rng, model, redraws):
+    """Redraw the poses of robots that lose a collision; drop the targets of those that still do."""
+    model = default_collision_model(inst, margin=0.1) if model is None else model
+    a_all = np.array(model.fallback_alpha, float)
+    b_all = np.array(model.fallback_beta, float)
+    a_all[chosen], b_all[chosen] = alpha, beta
+    assigned = np.zeros(len(a_all), bool)
+    assigned[chosen] = True
+    fiber_of = dict(zip(chosen.tolist(), fiber.tolist()))
+    for _ in range(redraws):
+        losers = np.flatnonzero(model.resolve(a_all, b_all, assigned=assigned).lost & assigned)
+        if not len(losers):
+            break
+        for fib in ("boss", "apogee"):
+            m = np.array([i for i in losers if fiber_of[i] == fib], dtype=np.int64)
+            if len(m):
+                a_all[m], b_all[m], _ = random_poses(inst, m, fib, rng)
+    final = model.resolve(a_all, b_all, assigned=assigned)
+    keep = ~final.lost[chosen]
+    return chosen[keep], fiber[keep], a_all[chosen[keep]], b_all[chosen[keep]]
+
+
 def generate_design(instrument, observation, *, seed=0, fill=1.0, apogee_fraction=0.4, guide_per_gfa=6,
-                    epoch=2016.0, catalog_id_base=4_000_000_000_000_000):
+                    epoch=2016.0, catalog_id_base=4_000_000_000_000_000, collisions=None, redraws=30):
     """A design for ``observation`` on ``instrument`` (an Instrument or site name).
 
     ``fill`` is the fraction of robots given a target; a robot in an ApogeeBoss hole gets an
@@ -61,6 +95,7 @@ def generate_design(instrument, observation, *, seed=0, fill=1.0, apogee_fractio
     for fib in ("boss", "apogee"):
         m = fiber == fib
         alpha[m], beta[m], _ = random_poses(inst, chosen[m], fib, rng)
+    chosen, fiber, alpha, beta = _untangle(inst, chosen, fiber, alpha, beta, rng, collisions, redraws)
     pid = r.positioner_id[chosen]
     ra, dec, ok = inst.convert(alpha, beta, from_frame="positioner", to_frame="icrs", observation=observation,
                                robot=pid, fiber=fiber)

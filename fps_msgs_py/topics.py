@@ -260,6 +260,7 @@ WOK_TARGETS_SCHEMA = RecordSchema(
         _CATALOG_ID,
         _POSITIONER_ID,
         _FIBER_TYPE,
+        Column("priority", "i4", NONE, "design priority of the target (higher wins a collision); 0 if none"),
         Column("x_wok", "f8", MM, "wok x"),
         Column("y_wok", "f8", MM, "wok y"),
         Column("z_wok", "f8", MM, "wok z (along the wok axis, on the curved focal surface)"),

@@ -11,7 +11,7 @@ rclpy = pytest.importorskip("rclpy")
 from nodes_helpers import Probe  # noqa: E402
 
 from fps_coords import Instrument  # noqa: E402
-from fps_coords.design import read_design, write_design  # noqa: E402
+from fps_coords.design import default_collision_model, read_design, write_design  # noqa: E402
 from fps_coords.nodes.logic import boresight_from_row, wrap180  # noqa: E402
 from fps_coords.sky import boresight  # noqa: E402
 from fps_coords.times import jd_to_unix_ns, unix_ns_to_jd, utc_jd  # noqa: E402
@@ -111,8 +111,15 @@ def test_wok_and_arms_equal_library(suite):
     unreachable = served["catalog_id"][~ok]
     assert unreachable.tolist() == [targets["catalog_id"][0]]  # the target moved out of reach, only
     k = INST.robots.index(served["positioner_id"][ok])
-    assert np.max(np.abs(alpha[k] - a[ok])) < 1e-9 and np.max(np.abs(beta[k] - b[ok])) < 1e-9
+    # The parked robot of the unreachable target can block a neighbour, which then falls back too
+    # (the collision check runs before every command): those robots sit at the fallback pose.
+    fell = (status["flags"][k] & RobotFlags.COLLISION_FALLBACK) != 0
+    assert fell.sum() <= 3
+    assert np.all(alpha[k][fell] == 0.0) and np.all(beta[k][fell] == 180.0)
+    k, a, b = k[~fell], a[ok][~fell], b[ok][~fell]
+    assert np.max(np.abs(alpha[k] - a)) < 1e-9 and np.max(np.abs(beta[k] - b)) < 1e-9
     assert (status["flags"][k] == 0).all()
+    assert default_collision_model(INST).check(alpha, beta).clean  # never a colliding command
 
 
 def test_unreachable_out_of_field_and_unassigned_flagged(suite):
@@ -158,7 +165,7 @@ def test_guider_expected_pixels_equal_library(suite):
                          20.0, "guider expected pixels")[-1]
     exp = GUIDER_EXPECTED.from_msg(probe.by_stamp(GUIDER_EXPECTED)[t])
     brow = BORESIGHT.from_msg(probe.by_stamp(BORESIGHT)[t])[0]
-    assert len(exp) == len(guide) == 28 and sorted(set(exp["gfa_id"].tolist())) == [1, 2, 3, 4, 5, 6]
+    assert len(exp) == len(guide) == 26 and sorted(set(exp["gfa_id"].tolist())) == [1, 2, 3, 4, 5, 6]
     assert np.array_equal(exp["catalog_id"], guide["catalog_id"])
     scales = {INST.site.scale} | {float(GUIDER_SCALE.from_msg(m)[0]["applied_scale"])
                                   for m in probe.msgs[GUIDER_SCALE.name]}

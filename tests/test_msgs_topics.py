@@ -35,7 +35,7 @@ EXPECTED = {
         "LATCHED",
         "observed",
     ),
-    "/fps/field/wok_targets": ("field_id catalog_id positioner_id fiber_type x_wok y_wok z_wok flags", "STREAM", "wok"),
+    "/fps/field/wok_targets": ("field_id catalog_id positioner_id fiber_type priority x_wok y_wok z_wok flags", "STREAM", "wok"),
     "/fps/robot/status": ("field_id positioner_id alpha beta catalog_id fiber_type flags", "STREAM", "wok"),
     "/fps/guider/expected": ("gfa_id catalog_id x_pix y_pix magnitude", "STREAM", "gfa"),
     "/fps/guider/centroids": ("gfa_id catalog_id x_pix y_pix flux", "STREAM", "gfa"),

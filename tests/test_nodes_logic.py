@@ -36,7 +36,7 @@ def test_design_columns(setup):
     _, field, targets, guide, _, _ = setup
     assert field["field_id"] == 1 and field["site_code"] == 0
     assert len(targets["ra"]) == 500 and set(np.unique(targets["fiber_type"])) <= {0, 1}
-    assert len(guide["ra"]) == 28
+    assert len(guide["ra"]) == 26  # guide stars of the shipped example design
 
 
 def test_pointing_equals_library_and_flags():
@@ -80,14 +80,8 @@ def test_robot_parks_unassigned_and_flags_unreachable(setup):
     wok = FieldLogic(inst).compute(tg, row, t)
     wok["x_wok"][0] += 100.0  # far out of its robot's reach
     wok["x_wok"][1] = np.nan
-    calls = []
-
-    def resolver(ids, alpha, beta, flags):
-        calls.append(len(ids))
-        return alpha, beta, flags
-
-    status, problems = RobotLogic(inst, park_alpha=10.0, park_beta=170.0, resolver=resolver).compute(wok)
-    assert calls == [500] and problems == dict(unknown=[], duplicate=[])
+    status, problems = RobotLogic(inst, park_alpha=10.0, park_beta=170.0).compute(wok)
+    assert problems == dict(unknown=[], duplicate=[], clean=True, collisions=[])
     assert len(status["positioner_id"]) == 500
     i = inst.robots.index(wok["positioner_id"][:2])
     assert (status["flags"][i] == RobotFlags.UNREACHABLE).all()
@@ -143,7 +137,7 @@ def test_guider_recovers_300ppm_scale_error(setup):
     camera = CameraModel(inst, true_scale=truth, rotation=0.003, offset_x=0.02, offset_y=-0.01, noise_pix=0.05, seed=7)
     model = GuiderModel(inst, max_step_ppm=100.0)
     out = _exposures(setup, model, camera, 10)
-    assert all(o["accepted"] for o in out) and out[0]["n_stars"] == 28
+    assert all(o["accepted"] for o in out) and out[0]["n_stars"] == len(setup[3]["ra"])
     steps = np.diff([inst.site.scale] + [o["applied_scale"] for o in out])
     assert np.all(np.abs(steps) <= 100e-6 * truth * (1 + 1e-9))  # clipped per update (100 ppm of the applied)
     assert abs(model.applied_scale / truth - 1) < 5e-6
@@ -179,3 +173,35 @@ def test_guider_holds_with_too_few_points(setup):
     assert model.applied_scale == inst.site.scale  # 2 fits < min_points: held
     _exposures(setup, model, camera, 1, t0=20.0)
     assert model.applied_scale > inst.site.scale
+
+
+def test_robot_logic_resolves_deliberate_conflicts_by_priority(setup):
+    """Two neighbours pointed at each other: the higher design priority keeps its target."""
+    from fps_coords.collision import CollisionModel
+    from fps_coords.design import default_collision_model
+
+    inst, _, targets, _, t, row = setup
+    r = inst.robots
+    model = default_collision_model(inst)
+    d = np.hypot(*(r.origin[:, None, :] - r.origin[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    i, j = np.unravel_index(np.argmin(d), d.shape)
+    # fibres on the segment between the two alpha axes: each robot reaches 11 mm towards the other
+    u = (r.origin[j] - r.origin[i]) / d[i, j]
+    pts = np.array([r.origin[i] + 11.0 * u, r.origin[j] - 11.0 * u])
+    wok = dict(field_id=np.full(2, 1, np.int32), catalog_id=np.array([11, 22], np.int64),
+               positioner_id=r.positioner_id[[i, j]].astype(np.int32), fiber_type=np.zeros(2, np.uint8),
+               priority=np.array([1, 5], np.int32), x_wok=pts[:, 0], y_wok=pts[:, 1], z_wok=np.zeros(2),
+               flags=np.zeros(2, np.uint32))
+    plain, _ = RobotLogic(inst).compute(wok)
+    assert not model.check(plain["alpha"], plain["beta"]).clean  # the conflict is real
+    status, problems = RobotLogic(inst, collisions=model).compute(wok)
+    assert problems["clean"] and model.check(status["alpha"], status["beta"]).clean
+    assert status["flags"][j] == 0 and status["alpha"][j] == plain["alpha"][j]  # priority 5 kept
+    assert status["flags"][i] & RobotFlags.COLLISION_FALLBACK
+    assert (status["alpha"][i], status["beta"][i]) == (0.0, 180.0)
+    assert any(f"robot {int(r.positioner_id[i])}" in line for line in problems["collisions"])
+    # refuse mode: nothing moves, and the configuration is reported as not clean
+    status, problems = RobotLogic(inst, collisions=model, collision_mode="refuse").compute(wok)
+    assert not problems["clean"] and status["alpha"][i] == plain["alpha"][i]
+    assert isinstance(model, CollisionModel)

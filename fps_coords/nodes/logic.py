@@ -129,7 +129,9 @@ class FieldLogic:
         flags[np.asarray(targets["positioner_id"]) < 0] |= int(WokTargetFlags.UNASSIGNED)
         return dict(field_id=np.full(n, int(boresight_row["field_id"]), np.int32),
                     catalog_id=np.asarray(targets["catalog_id"]), positioner_id=np.asarray(targets["positioner_id"]),
-                    fiber_type=np.asarray(targets["fiber_type"]), x_wok=np.array(x, float).reshape(n),
+                    fiber_type=np.asarray(targets["fiber_type"]),
+                    priority=np.asarray(targets["priority"], np.int32) if "priority" in targets else np.zeros(n, np.int32),
+                    x_wok=np.array(x, float).reshape(n),
                     y_wok=np.array(y, float).reshape(n),
                     # The library's wok frame is planar (x, y); z is not modelled yet.
                     z_wok=np.zeros(n), flags=flags)
@@ -139,21 +141,25 @@ class FieldLogic:
 
 
 class RobotLogic:
-    """Wok targets -> arm angles for every robot of the wok.
+    """Wok targets -> arm angles for every robot of the wok, collision-checked.
 
     Each robot with an assigned target gets the inverse kinematics of its fibre with its own
     metrology; unassigned robots are parked at (``park_alpha``, ``park_beta``) deg; a target
     without a solution (or with no finite wok position) is flagged UNREACHABLE and its robot parked.
 
-    ``resolver`` (optional) is the collision hook: ``resolver(positioner_id, alpha, beta, flags)
-    -> (alpha, beta, flags)`` called on the full arrays after the kinematics (e.g.
-    ``fps_coords.collision``); it may move robots and set RobotFlags.COLLISION_FALLBACK.
+    ``collisions`` (optional) is a :class:`fps_coords.collision.CollisionModel`: the whole
+    configuration is checked and, with ``collision_mode="resolve"``, colliding robots of lower
+    priority (design priority, then lower positioner id wins ties) are sent to their fallback pose
+    and flagged COLLISION_FALLBACK. ``compute`` reports ``clean``: False means the configuration
+    still collides (refuse mode, or a fallback that collides with an obstacle) and must not be
+    commanded.
     """
 
-    def __init__(self, instrument, park_alpha=0.0, park_beta=180.0, resolver=None):
+    def __init__(self, instrument, park_alpha=0.0, park_beta=180.0, collisions=None, collision_mode="resolve"):
         self.inst = instrument if isinstance(instrument, Instrument) else Instrument(instrument)
         self.park_alpha, self.park_beta = float(park_alpha), float(park_beta)
-        self.resolver = resolver
+        self.collisions = collisions
+        self.collision_mode = collision_mode
         self.positioner_id = np.asarray(self.inst.robots.positioner_id, np.int32)
 
     def compute(self, wok):
@@ -189,11 +195,20 @@ class RobotLogic:
             beta[r[ok]] = b[ok]
             flags[r[ok]] = 0
             flags[r[~ok]] = int(RobotFlags.UNREACHABLE)
-        if self.resolver is not None:
-            alpha, beta, flags = self.resolver(ids, alpha, beta, flags)
+        priority = np.zeros(n)
+        if len(take) and "priority" in wok:
+            priority[rows[take]] = np.asarray(wok["priority"], float)[take]
+        clean, lost = True, []
+        if self.collisions is not None:
+            res = self.collisions.resolve(alpha, beta, priority=priority, assigned=flags == 0,
+                                          mode=self.collision_mode)
+            alpha, beta = np.array(res.alpha, float), np.array(res.beta, float)
+            flags[res.lost] |= np.uint32(int(RobotFlags.COLLISION_FALLBACK))
+            clean = bool(res.clean)
+            lost = res.describe(self.inst.robots) if res.lost.any() or not res.clean else []
         status = dict(field_id=np.full(n, field_id, np.int32), positioner_id=ids, alpha=alpha, beta=beta,
                       catalog_id=catalog, fiber_type=fiber_type, flags=np.asarray(flags, np.uint32))
-        return status, dict(unknown=unknown, duplicate=duplicate)
+        return status, dict(unknown=unknown, duplicate=duplicate, clean=clean, collisions=lost)
 
 
 # --------------------------------------------------------------------------- guider

@@ -1,10 +1,19 @@
 """Robot node: wok targets -> arm angles of every robot (inverse kinematics per robot and fibre).
 
 Parameters: ``site``; ``park_alpha`` / ``park_beta`` (deg, the fold position of robots without
-a reachable target; default 0, 180). Publishes ROBOT_COMMANDS (JointState, every robot, radians)
-and ROBOT_STATUS (flags: UNASSIGNED_PARKED, UNREACHABLE) with the wok targets' stamp, and one
-/diagnostics summary per update with unreachable robots. Collision avoidance hooks in through
-``RobotLogic(resolver=...)`` (not wired to ``fps_coords.collision`` yet).
+a reachable target, also the collision fallback; default 0, 180); ``collision_mode`` ("resolve":
+losers of a collision go to the fallback; "refuse": a colliding configuration is reported and not
+commanded; "off": no check); ``collision_buffer`` (mm, every robot, default 2.0) with per-robot
+overrides ``buffer_override_ids`` / ``buffer_override_values``; ``fiducial_buffer`` (mm, 1.5);
+``gfa_buffer`` (mm, 2.0) and the GFA housing segment ``gfa_edge_distance`` / ``gfa_half_length``
+(mm in the GFA tangent frame; defaults 51.8 / 56.5, the camera housing, which outer robots can
+reach, rather than the chip edge, which none can).
+
+Publishes ROBOT_COMMANDS (JointState, every robot, radians) and ROBOT_STATUS (flags:
+UNASSIGNED_PARKED, UNREACHABLE, COLLISION_FALLBACK) with the wok targets' stamp, and a
+/diagnostics summary per update naming unreachable robots and robots that lost their target to a
+collision (and what they collided with). A configuration that still collides is **never**
+published on ROBOT_COMMANDS: the status is published with an ERROR diagnostic instead.
 """
 
 import numpy as np
@@ -15,6 +24,7 @@ from fps_msgs_py.flags import RobotFlags
 from fps_msgs_py.joints import angles_to_joint_state
 from fps_msgs_py.topics import ROBOT_COMMANDS, ROBOT_STATUS, WOK_TARGETS
 
+from ..collision import CollisionModel
 from ..errors import FPSError
 from ..instrument import Instrument
 from ._ros import FPSNode, finite, header_ns, run
@@ -23,21 +33,48 @@ from .pointing import _site_ok
 
 
 class RobotNode(FPSNode):
-    def __init__(self, resolver=None, **kwargs):
+    def __init__(self, **kwargs):
         super().__init__("robot", **kwargs)
         site = self.declare("site", "APO", _site_ok, "site name")
-        self.declare("park_alpha", 0.0, lambda v: finite(v) and 0 <= v <= 360, "park alpha, deg")
-        self.declare("park_beta", 180.0, lambda v: finite(v) and 0 <= v <= 360, "park beta, deg")
-        self.logic = RobotLogic(Instrument(site), self.param("park_alpha"), self.param("park_beta"), resolver)
+        self.declare("park_alpha", 0.0, lambda v: finite(v) and 0 <= v < 360, "park / fallback alpha, deg")
+        self.declare("park_beta", 180.0, lambda v: finite(v) and 0 <= v <= 180, "park / fallback beta, deg")
+        self.declare("collision_mode", "resolve", lambda v: v in ("resolve", "refuse", "off"),
+                     "resolve, refuse or off")
+        self.declare("collision_buffer", 2.0, lambda v: finite(v) and 0 <= v <= 10, "robot collision buffer, mm")
+        self.declare("buffer_override_ids", [0], lambda v: True, "positioner ids with their own buffer (0 = none)")
+        self.declare("buffer_override_values", [0.0], lambda v: all(finite(x) and 0 <= x <= 10 for x in v),
+                     "their buffers, mm")
+        self.declare("fiducial_buffer", 1.5, lambda v: finite(v) and 0 <= v <= 10, "fiducial buffer, mm")
+        self.declare("gfa_buffer", 2.0, lambda v: finite(v) and 0 <= v <= 10, "GFA housing buffer, mm")
+        self.declare("gfa_edge_distance", 51.8, lambda v: finite(v) and v > 0, "GFA housing edge, mm from chip centre")
+        self.declare("gfa_half_length", 56.5, lambda v: finite(v) and v > 0, "GFA housing half length, mm")
+        self.inst = Instrument(site)
+        self.logic = RobotLogic(self.inst, self.param("park_alpha"), self.param("park_beta"))
+        self._configure_collisions()
         self.add_post_set_parameters_callback(self._after_set)
         self.last_ns = None
         self.commands_pub = self.create_publisher(ROBOT_COMMANDS.msg_type, ROBOT_COMMANDS.name, ROBOT_COMMANDS.qos)
         self.status_pub = self.create_publisher(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, ROBOT_STATUS.qos)
         self.create_subscription(WOK_TARGETS.msg_type, WOK_TARGETS.name, self.on_wok, WOK_TARGETS.qos)
 
-    def _after_set(self, params):
-        self.logic.park_alpha = self.param("park_alpha")
-        self.logic.park_beta = self.param("park_beta")
+    def _configure_collisions(self):
+        mode = self.param("collision_mode")
+        if mode == "off":
+            self.logic.collisions = None
+            return
+        ids = [int(i) for i in self.param("buffer_override_ids")]
+        vals = [float(v) for v in self.param("buffer_override_values")]
+        overrides = {i: v for i, v in zip(ids, vals) if i > 0}
+        unknown = sorted(set(overrides) - set(int(p) for p in self.inst.robots.positioner_id))
+        if unknown:
+            self.problem("buffer_overrides", f"buffer overrides for unknown robots {unknown} ignored", Level.WARN)
+            overrides = {i: v for i, v in overrides.items() if i not in unknown}
+        self.logic.collisions = CollisionModel(
+            self.inst.metrology, buffer=self.param("collision_buffer"), buffers=overrides or None,
+            fiducial_buffer=self.param("fiducial_buffer"), gfa_buffer=self.param("gfa_buffer"),
+            gfa_edge_distance=self.param("gfa_edge_distance"), gfa_half_length=self.param("gfa_half_length"),
+            fallback_alpha=self.param("park_alpha"), fallback_beta=self.param("park_beta"))
+        self.logic.collision_mode = mode
 
     def on_wok(self, msg):
         try:
@@ -57,7 +94,12 @@ class RobotNode(FPSNode):
             self.problem("kinematics", f"cannot compute the arm angles: {exc}", Level.ERROR)
             return
         self.last_ns = t
-        self.commands_pub.publish(angles_to_joint_state(status["positioner_id"], status["alpha"], status["beta"], t))
+        if problems["clean"]:
+            self.commands_pub.publish(angles_to_joint_state(status["positioner_id"], status["alpha"], status["beta"], t))
+            self.resolve("collision")
+        else:
+            self.problem("collision", "configuration collides, NOT commanded: " + "; ".join(problems["collisions"][:20]),
+                         Level.ERROR, stamp_ns=t)
         self.status_pub.publish(ROBOT_STATUS.to_msg(status, t))
         if problems["unknown"] or problems["duplicate"]:
             self.problem("assignment", f"targets assigned to unknown robots {problems['unknown'][:20]} or to one "
@@ -66,6 +108,15 @@ class RobotNode(FPSNode):
         if bad.any():
             self.publish_status(flags_status("robot: unreachable targets", bad, status["positioner_id"], RobotFlags,
                                              id_name="positioner_id"), t)
+        if problems["collisions"] and problems["clean"]:
+            self.problem("collision_fallback", "targets lost to collisions: " + "; ".join(problems["collisions"][:20]),
+                         Level.WARN, stamp_ns=t)
+
+
+    def _after_set(self, params):
+        self.logic.park_alpha = self.param("park_alpha")
+        self.logic.park_beta = self.param("park_beta")
+        self._configure_collisions()
 
 
 def main(args=None):
