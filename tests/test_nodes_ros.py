@@ -151,3 +151,67 @@ def test_design_latched_for_late_subscriber_and_republished_on_change(ros, tmp_p
     assert _results(d, design_file=other) == [True]
     spin_until(lambda: DESIGN_FIELD.from_msg(fields[-1])[0]["field_id"] == 42, 10.0, "the new design")
     spin_until(lambda: len(DESIGN_TARGETS.from_msg(tg[-1])) == 10, 10.0, "the new targets")
+
+
+def _conflicting_wok(inst, t):
+    """WOK_TARGETS columns for 10 pairs of neighbouring robots whose fibres point at each other."""
+    r = inst.robots
+    d = np.hypot(*(r.origin[:, None, :] - r.origin[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    used, pairs = set(), []
+    for i, j in zip(*np.nonzero(d < 23.0)):
+        if i < j and not {i, j} & used and len(pairs) < 10:
+            pairs.append((i, j))
+            used |= {i, j}
+    rows, pts, prio = [], [], []
+    for k, (i, j) in enumerate(pairs):
+        u = (r.origin[j] - r.origin[i]) / d[i, j]
+        rows += [i, j]
+        pts += [r.origin[i] + 11.0 * u, r.origin[j] - 11.0 * u]
+        prio += [1, 2] if k % 2 else [2, 1]
+    pts = np.array(pts)
+    n = len(rows)
+    wok = dict(field_id=np.ones(n, np.int32), catalog_id=np.arange(100, 100 + n, dtype=np.int64),
+               positioner_id=r.positioner_id[rows].astype(np.int32), fiber_type=np.zeros(n, np.uint8),
+               priority=np.array(prio, np.int32), x_wok=pts[:, 0], y_wok=pts[:, 1], z_wok=np.zeros(n),
+               flags=np.zeros(n, np.uint32))
+    return wok, np.array(rows), np.array(prio)
+
+
+@pytest.mark.parametrize("mode", ["resolve", "refuse"])
+def test_robot_node_never_publishes_a_colliding_configuration(ros, mode):
+    from fps_coords.design import default_collision_model
+    from fps_msgs_py.flags import RobotFlags
+    from fps_msgs_py.joints import joint_state_to_angles
+    from fps_msgs_py.topics import ROBOT_STATUS
+
+    ctx, add, probe, spin_until = ros
+    inst = Instrument("APO")
+    cmds, status, diags = [], [], []
+    probe.create_subscription(ROBOT_COMMANDS.msg_type, ROBOT_COMMANDS.name, cmds.append, ROBOT_COMMANDS.qos)
+    probe.create_subscription(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, status.append, ROBOT_STATUS.qos)
+    probe.create_subscription(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, diags.append, DIAGNOSTICS.qos)
+    pub = probe.create_publisher(WOK_TARGETS.msg_type, WOK_TARGETS.name, WOK_TARGETS.qos)
+    add(RobotNode(context=ctx, parameter_overrides=[Parameter("collision_mode", value=mode)]))
+    spin_until(lambda: pub.get_subscription_count() > 0, 10.0, "robot node subscription")
+    t = jd_to_unix_ns(*utc_jd("2026-12-14T04:00:00"))
+    wok, rows, prio = _conflicting_wok(inst, t)
+    pub.publish(WOK_TARGETS.to_msg(wok, t))
+    spin_until(lambda: len(status) >= 1, 10.0, "robot status for the conflicting design")
+    st = ROBOT_STATUS.from_msg(status[-1])
+    model = default_collision_model(inst)
+    lost = (st["flags"] & RobotFlags.COLLISION_FALLBACK) != 0
+    if mode == "refuse":
+        spin_until(lambda: any(s.name == "robot: collision" for m in diags for s in m.status), 10.0,
+                   "collision ERROR diagnostic")
+        assert cmds == [] and not lost.any()  # reported, not commanded
+        assert not model.check(st["alpha"], st["beta"]).clean
+        return
+    spin_until(lambda: len(cmds) >= 1, 10.0, "commands for the conflicting design")
+    ids, alpha, beta = joint_state_to_angles(cmds[-1])
+    assert model.check(alpha, beta).clean
+    # in every pair the priority-2 robot kept its target, the priority-1 robot fell back (0, 180)
+    assert lost[rows[prio == 1]].all() and not lost[rows[prio == 2]].any()
+    assert np.all(alpha[rows[prio == 1]] == 0.0) and np.all(beta[rows[prio == 1]] == 180.0)
+    spin_until(lambda: any(s.name == "robot: collision_fallback" for m in diags for s in m.status), 10.0,
+               "collision_fallback diagnostic")

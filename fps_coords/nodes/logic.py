@@ -203,7 +203,8 @@ class RobotLogic:
             res = self.collisions.resolve(alpha, beta, priority=priority, assigned=flags == 0,
                                           mode=self.collision_mode)
             alpha, beta = np.array(res.alpha, float), np.array(res.beta, float)
-            flags[res.lost] |= np.uint32(int(RobotFlags.COLLISION_FALLBACK))
+            if self.collision_mode == "resolve":  # refuse mode moves nothing: no robot is at its fallback
+                flags[res.lost] |= np.uint32(int(RobotFlags.COLLISION_FALLBACK))
             clean = bool(res.clean)
             lost = res.describe(self.inst.robots) if res.lost.any() or not res.clean else []
         status = dict(field_id=np.full(n, field_id, np.int32), positioner_id=ids, alpha=alpha, beta=beta,
