@@ -9,7 +9,7 @@ reproducible from its arguments.
 
 import numpy as np
 
-from .guide import CCD_PIXELS, guide_to_tangent
+from .guide import CCD_PIXELS
 from .instrument import Instrument
 
 TARGET_DTYPE = np.dtype([

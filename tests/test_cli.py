@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 from fps_coords import Instrument
 from fps_coords.cli import main

@@ -9,7 +9,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from fps_msgs_py import configure_ros_environment
+from fps_msgs_py import MessageError, configure_ros_environment
 from fps_msgs_py.diagnostics import Level, diagnostic_array, diagnostic_status
 from fps_msgs_py.stamps import stamp_to_ns
 from fps_msgs_py.topics import DIAGNOSTICS
@@ -71,6 +71,38 @@ class FPSNode(Node):
 
     def resolve(self, key):
         self._reported.discard(key)
+
+    def decode(self, topic, msg, key, what, check=None):
+        """``topic.from_msg(msg)`` (then ``check(rows)``, which may raise) or None when the message
+        is malformed: reported as problem ``key`` ("ignored <what>: <reason>") and the node keeps
+        its last good state. A good message clears the problem so the next bad one is logged again."""
+        from ..errors import FPSError
+
+        try:
+            rows = topic.from_msg(msg)
+            if check is not None:
+                check(rows)
+        except (MessageError, FPSError) as exc:
+            self.problem(key, f"ignored {what}: {exc}")
+            return None
+        self.resolve(key)
+        return rows
+
+    def on_field_id(self, msg):
+        """DESIGN_FIELD callback of nodes that only need the current field id."""
+        from fps_msgs_py.topics import DESIGN_FIELD
+
+        rows = self.decode(DESIGN_FIELD, msg, "bad_field", "design field")
+        if rows is not None:
+            self.field_id = int(rows[0]["field_id"])
+
+    def on_guide_stars(self, msg):
+        """DESIGN_GUIDE_STARS callback: keeps the design's guide stars as columns in ``self.stars``."""
+        from fps_msgs_py.topics import DESIGN_GUIDE_STARS
+
+        rows = self.decode(DESIGN_GUIDE_STARS, msg, "bad_guide_stars", "guide stars")
+        if rows is not None:
+            self.stars = {n: rows[n] for n in rows.dtype.names}
 
     def publish_status(self, status, stamp_ns=None):
         stamp = self.now_ns() if stamp_ns is None else stamp_ns

@@ -33,17 +33,9 @@ class CameraNode(FPSNode):
                                  noise_pix=self.param("noise_pix"), seed=self.param("seed"))
         self.stars = None
         self.pub = self.create_publisher(GUIDER_CENTROIDS.msg_type, GUIDER_CENTROIDS.name, GUIDER_CENTROIDS.qos)
-        self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_stars,
+        self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_guide_stars,
                                  DESIGN_GUIDE_STARS.qos)
         self.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, self.on_boresight, BORESIGHT.qos)
-
-    def on_stars(self, msg):
-        try:
-            rows = DESIGN_GUIDE_STARS.from_msg(msg)
-        except MessageError as exc:
-            self.problem("bad_guide_stars", f"ignored guide stars: {exc}")
-            return
-        self.stars = {n: rows[n] for n in rows.dtype.names}
 
     def on_boresight(self, msg):
         if self.stars is None:

@@ -36,24 +36,15 @@ class FieldNode(FPSNode):
         self.boresight = None
         self.last_ns = None
         self.pub = self.create_publisher(WOK_TARGETS.msg_type, WOK_TARGETS.name, WOK_TARGETS.qos)
-        self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field, DESIGN_FIELD.qos)
+        self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field_id, DESIGN_FIELD.qos)
         self.create_subscription(DESIGN_TARGETS.msg_type, DESIGN_TARGETS.name, self.on_targets, DESIGN_TARGETS.qos)
         self.create_subscription(GUIDER_SCALE.msg_type, GUIDER_SCALE.name, self.on_scale, GUIDER_SCALE.qos)
         self.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, self.on_boresight, BORESIGHT.qos)
 
-    def on_field(self, msg):
-        try:
-            self.field_id = int(DESIGN_FIELD.from_msg(msg)[0]["field_id"])
-        except MessageError as exc:
-            self.problem("bad_field", f"ignored design field: {exc}")
-
     def on_targets(self, msg):
-        try:
-            rows = DESIGN_TARGETS.from_msg(msg)
-        except MessageError as exc:
-            self.problem("bad_targets", f"ignored design targets: {exc}")
+        rows = self.decode(DESIGN_TARGETS, msg, "bad_targets", "design targets")
+        if rows is None:
             return
-        self.resolve("bad_targets")
         self.targets = {n: rows[n] for n in rows.dtype.names}
         if self.boresight is not None:
             self.project(*self.boresight)
@@ -71,17 +62,14 @@ class FieldNode(FPSNode):
         self.scale = s
 
     def on_boresight(self, msg):
-        try:
-            row = BORESIGHT.from_msg(msg)[0]
-            check_boresight_row(row)
-        except (MessageError, FPSError) as exc:
-            self.problem("bad_boresight", f"ignored boresight: {exc}")
+        rows = self.decode(BORESIGHT, msg, "bad_boresight", "boresight", lambda r: check_boresight_row(r[0]))
+        if rows is None:
             return
+        row = rows[0]
         t = header_ns(msg)
         if self.last_ns is not None and t < self.last_ns:
             self.problem("stale_boresight", f"ignored boresight stamped {t} ns, older than {self.last_ns} ns")
             return
-        self.resolve("bad_boresight")
         self.resolve("stale_boresight")
         self.boresight = (row, t)
         self.project(row, t)

@@ -15,7 +15,6 @@ import math
 
 import numpy as np
 
-from fps_msgs_py import MessageError
 from fps_msgs_py.topics import BORESIGHT, DESIGN_FIELD, DESIGN_GUIDE_STARS, GUIDER_CENTROIDS, GUIDER_EXPECTED, \
     GUIDER_SCALE
 
@@ -53,8 +52,8 @@ class GuiderNode(FPSNode):
         self.last_ns = None
         self.expected_pub = self.create_publisher(GUIDER_EXPECTED.msg_type, GUIDER_EXPECTED.name, GUIDER_EXPECTED.qos)
         self.scale_pub = self.create_publisher(GUIDER_SCALE.msg_type, GUIDER_SCALE.name, GUIDER_SCALE.qos)
-        self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field, DESIGN_FIELD.qos)
-        self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_stars,
+        self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field_id, DESIGN_FIELD.qos)
+        self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_guide_stars,
                                  DESIGN_GUIDE_STARS.qos)
         self.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, self.on_boresight, BORESIGHT.qos)
         self.create_subscription(GUIDER_CENTROIDS.msg_type, GUIDER_CENTROIDS.name, self.on_centroids,
@@ -77,27 +76,11 @@ class GuiderNode(FPSNode):
         if default is not None:
             self.model.default_scale = default
 
-    def on_field(self, msg):
-        try:
-            self.field_id = int(DESIGN_FIELD.from_msg(msg)[0]["field_id"])
-        except MessageError as exc:
-            self.problem("bad_field", f"ignored design field: {exc}")
-
-    def on_stars(self, msg):
-        try:
-            rows = DESIGN_GUIDE_STARS.from_msg(msg)
-        except MessageError as exc:
-            self.problem("bad_guide_stars", f"ignored guide stars: {exc}")
-            return
-        self.stars = {n: rows[n] for n in rows.dtype.names}
-
     def on_boresight(self, msg):
-        try:
-            row = BORESIGHT.from_msg(msg)[0]
-            check_boresight_row(row)
-        except (MessageError, FPSError) as exc:
-            self.problem("bad_boresight", f"ignored boresight: {exc}")
+        rows = self.decode(BORESIGHT, msg, "bad_boresight", "boresight", lambda r: check_boresight_row(r[0]))
+        if rows is None:
             return
+        row = rows[0]
         t = header_ns(msg)
         self.boresights[t] = row
         while len(self.boresights) > _KEEP:
@@ -119,10 +102,8 @@ class GuiderNode(FPSNode):
         return expected_guide_pixels(self.field.inst, obs, self.stars)
 
     def on_centroids(self, msg):
-        try:
-            rows = GUIDER_CENTROIDS.from_msg(msg)
-        except MessageError as exc:
-            self.problem("bad_centroids", f"ignored centroids: {exc}")
+        rows = self.decode(GUIDER_CENTROIDS, msg, "bad_centroids", "centroids")
+        if rows is None:
             return
         t = header_ns(msg)
         if self.last_ns is not None and t <= self.last_ns:

@@ -18,7 +18,6 @@ published on ROBOT_COMMANDS: the status is published with an ERROR diagnostic in
 
 import numpy as np
 
-from fps_msgs_py import MessageError
 from fps_msgs_py.diagnostics import Level, flags_status
 from fps_msgs_py.flags import RobotFlags
 from fps_msgs_py.joints import angles_to_joint_state
@@ -77,16 +76,13 @@ class RobotNode(FPSNode):
         self.logic.collision_mode = mode
 
     def on_wok(self, msg):
-        try:
-            rows = WOK_TARGETS.from_msg(msg)
-        except MessageError as exc:
-            self.problem("bad_wok_targets", f"ignored wok targets: {exc}")
+        rows = self.decode(WOK_TARGETS, msg, "bad_wok_targets", "wok targets")
+        if rows is None:
             return
         t = header_ns(msg)
         if self.last_ns is not None and t < self.last_ns:
             self.problem("stale_wok_targets", f"ignored wok targets stamped {t} ns, older than {self.last_ns} ns")
             return
-        self.resolve("bad_wok_targets")
         self.resolve("stale_wok_targets")
         try:
             status, problems = self.logic.compute({n: rows[n] for n in rows.dtype.names})
