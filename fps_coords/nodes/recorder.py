@@ -1,0 +1,117 @@
+"""Recorder node: every suite topic (or a chosen set, or every discovered topic) to one MCAP log.
+
+``python -m fps_coords.nodes.recorder --ros-args -p output:=night.mcap [-p topics:="['/fps/boresight']"]
+[-p discover:=true] [-p metadata:="['observer=me']"]``
+
+Parameters (config/nodes/recorder.yaml): ``output`` (default ``fps-<UTC>.mcap``); ``topics``
+(``['all']``: every topic of fps_msgs_py.topics); ``discover`` (also record every other topic
+seen in the graph, re-scanned every ``discover_period`` s); ``chunk_size`` (bytes) and
+``chunk_seconds`` (a chunk is closed at least this often, bounding what a hard kill loses);
+``compression``; ``site``, ``plan``, ``metrology`` (default ``config/<site>``) and ``metadata``
+(``key=value`` strings) for the ``recording`` metadata record.
+
+Subscriptions are ``raw=True`` (CDR bytes, no deserialisation) with the topic's QoS from the
+contract (latched topics transient local, so the latched message is recorded). SIGINT/SIGTERM:
+the file is finished (summary, index) and the per-topic counts are printed.
+"""
+
+import os
+import sys
+import time
+
+from ..log.msgdef import message_class
+from ..log.qos import qos_to_dict, topic_qos
+from ..log.recorder import RecordSession, parse_pairs, recording_metadata
+from ._ros import FPSNode, positive, run
+
+
+def _default_output():
+    return time.strftime("fps-%Y%m%dT%H%M%SZ.mcap", time.gmtime())
+
+
+class RecorderNode(FPSNode):
+    def __init__(self, **kwargs):
+        super().__init__("recorder", **kwargs)
+        from fps_msgs_py.topics import TOPICS
+
+        output = self.declare("output", "", lambda v: isinstance(v, str), "MCAP file to write ('' = fps-<UTC>.mcap)")
+        topics = self.declare("topics", ["all"], lambda v: all(isinstance(t, str) for t in v),
+                              "topics to record; ['all'] = every suite topic")
+        self.declare("discover", False, lambda v: isinstance(v, bool), "also record every discovered topic")
+        self.declare("discover_period", 2.0, positive, "graph re-scan period, s")
+        chunk_size = self.declare("chunk_size", 262144, lambda v: isinstance(v, int) and v >= 1024,
+                                  "chunk size before compression, bytes")
+        chunk_seconds = self.declare("chunk_seconds", 1.0, positive, "close a chunk at least this often, s")
+        compression = self.declare("compression", "zstd", lambda v: v in ("zstd", "lz4", "none"), "chunk compression")
+        site = self.declare("site", "APO", lambda v: isinstance(v, str), "site for the metadata")
+        plan = self.declare("plan", "", lambda v: isinstance(v, str), "night plan / design file for the metadata")
+        metrology = self.declare("metrology", "", lambda v: isinstance(v, str), "metrology folder ('' = config/<site>)")
+        extra = self.declare("metadata", [""], lambda v: all(isinstance(t, str) for t in v), "key=value pairs")
+        if not metrology:
+            from ..config import config_dir
+
+            metrology = os.path.join(str(config_dir()), site.lower())
+        meta = recording_metadata(site, plan, metrology, parse_pairs([m for m in extra if m]))
+        self.session = RecordSession(output or _default_output(), meta, chunk_size=chunk_size,
+                                     compression=compression)
+        self.get_logger().info(f"recording to {self.session.path}")
+        self._subs = {}
+        self._suite = TOPICS
+        names = list(TOPICS) if list(topics) in (["all"], [""], []) else [t for t in topics if t]
+        for name in names:
+            if name in TOPICS:
+                self._subscribe(name, TOPICS[name].msg_type)
+        self._wanted = set(names)
+        self.create_timer(chunk_seconds, self.session.writer.flush)
+        self.create_timer(self.param("discover_period"), self.rescan)
+        self.rescan()
+
+    def _subscribe(self, name, cls, qos=None):
+        from ..log.msgdef import ros_type_name
+
+        qos = topic_qos(name) if qos is None else qos
+        self.session.add_topic(name, ros_type_name(cls), qos_to_dict(qos))
+
+        def callback(data, info, name=name):
+            self.session.on_message(name, data, time.time_ns(), info.get("publication_sequence_number"))
+
+        self._subs[name] = self.create_subscription(cls, name, callback, qos, raw=True)
+
+    def _discovered_qos(self, name):
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        infos = self.get_publishers_info_by_topic(name)
+        latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+        best = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
+        return QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT if best else ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+    def rescan(self):
+        """Subscribe to newly wanted / discovered topics; refresh the one-publisher flags of drop detection."""
+        graph = dict(self.get_topic_names_and_types())
+        for name, types in graph.items():
+            if name in self._subs or not types:
+                continue
+            if name in self._wanted or self.param("discover"):
+                try:
+                    self._subscribe(name, message_class(types[0]),
+                                    None if name in self._suite else self._discovered_qos(name))
+                except Exception as exc:  # noqa: BLE001 - an unknown type must not stop the recording
+                    self.problem(f"cannot_record:{name}", f"cannot record {name} ({types[0]}): {exc}")
+        for name in self._subs:
+            self.session.single_publisher[name] = self.count_publishers(name) == 1
+
+    def destroy_node(self):
+        if not self.session.writer.closed:
+            self.session.finish()
+            for line in self.session.report():
+                print(f"recorder: {line}", file=sys.stderr, flush=True)
+        super().destroy_node()
+
+
+def main(args=None):
+    run(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    main()
