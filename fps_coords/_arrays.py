@@ -1,8 +1,26 @@
 """Small array helpers shared by the transforms (broadcasting, finite masks, argument checks)."""
 
+import functools
+
 import numpy as np
 
 from .errors import InputError
+
+
+def quiet(fn):
+    """Run ``fn`` with numpy floating-point warnings off.
+
+    NaN, inf and overflowing input is flagged per point (``ok`` False), never warned about:
+    a RuntimeWarning per bad row would only flood the logs of the nodes (and is an error
+    under ``-W error``).
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with np.errstate(all="ignore"):
+            return fn(*args, **kwargs)
+
+    return wrapper
 
 
 def as_float(name, value):

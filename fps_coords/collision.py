@@ -59,7 +59,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._arrays import as_float, wrap180
+from ._arrays import as_float, quiet, wrap180
 from .calibration import Metrology, load_metrology
 from .errors import ConfigurationError, InputError
 from .guide import CCD_PIXELS, PIXEL_SIZE_UM
@@ -460,6 +460,7 @@ class CollisionModel:
     def _pair_distance(self, sx, sy, ux, uy, p, q):
         return _segment_distance_xy(sx[p], sy[p], ux[p], uy[p], sx[q], sy[q], ux[q], uy[q])
 
+    @quiet
     def pair_separations(self, alpha, beta):
         """Separations (mm) of every candidate pair, no prefilter (for tests and plots).
 
@@ -474,6 +475,7 @@ class CollisionModel:
         return sep[:k1], sep[k1:k2], sep[k2:], valid
 
     # ------------------------------------------------------------------ the check
+    @quiet
     def check(self, alpha, beta):
         """Collision status of a configuration of all robots -> :class:`CollisionReport`.
 
@@ -537,6 +539,7 @@ class CollisionModel:
         out[has] = np.minimum.reduceat(d, starts)
         return out
 
+    @quiet
     def clearance_each(self, alpha, beta, cand_alpha, cand_beta, robots=None):
         """Each listed robot tried *alone* at its candidate pose, every other robot at its current
         pose: the smallest separation (mm) per listed robot.
@@ -568,6 +571,7 @@ class CollisionModel:
         sep[order] = self._candidate_separation(cur[:4], cand[:4], rows[order])
         return np.where(cand[4][rows], sep, -np.inf)
 
+    @quiet
     def clearance(self, alpha, beta, robot, cand_alpha, cand_beta):
         """Smallest separation (mm) of many candidate poses of one robot against everything else.
 
@@ -713,6 +717,7 @@ class CollisionModel:
                 ids[k] = int(g[i])
         return ids
 
+    @quiet
     def resolve(self, alpha, beta, *, priority=0.0, assigned=None, mode="resolve", restore=True):
         """Make a configuration collision-free by sending losing robots to their fallback pose.
 

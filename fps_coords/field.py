@@ -9,7 +9,7 @@ from the boresight's observed alt/az (Eq. 1-2) and its parallactic angle q (Eq. 
 
 import numpy as np
 
-from ._arrays import broadcast, finite, squeeze0, wrap360
+from ._arrays import broadcast, finite, quiet, squeeze0, wrap360
 
 D2R = np.pi / 180.0
 R2D = 180.0 / np.pi
@@ -41,6 +41,7 @@ def _apply(m, v):
     return np.einsum("...ij,...j->...i", m, v)
 
 
+@quiet
 def observed_to_field(alt, az, *, boresight_alt, boresight_az, parallactic_angle):
     """Observed (alt, az deg) -> field (phi, theta deg, ok); Eq. 8-12.
 
@@ -61,6 +62,7 @@ def observed_to_field(alt, az, *, boresight_alt, boresight_az, parallactic_angle
     return squeeze0(phi, theta, ok)
 
 
+@quiet
 def field_to_observed(phi, theta, *, boresight_alt, boresight_az, parallactic_angle):
     """Field (phi, theta deg) -> observed (alt, az deg, ok); the inverse of Eq. 8-12 (M_B transposed)."""
     phi, theta = broadcast(phi=phi, theta=theta)

@@ -22,7 +22,7 @@ returned but flagged ``ok = False``.
 
 import numpy as np
 
-from ._arrays import broadcast, finite, squeeze0, wrap360
+from ._arrays import broadcast, finite, quiet, squeeze0, wrap360
 from .errors import ConfigurationError
 
 D2R = np.pi / 180.0
@@ -51,6 +51,7 @@ def _resolve_model(site, wavelength, nearest, model):
     return focal_plane_model(site, wavelength, nearest=nearest)
 
 
+@quiet
 def field_to_focal(phi, theta, *, site, wavelength, nearest=False, model=None):
     """Field (phi, theta deg) -> focal plane (x, y mm, ok); Eq. 13-14.
 
@@ -68,6 +69,7 @@ def field_to_focal(phi, theta, *, site, wavelength, nearest=False, model=None):
     return squeeze0(x, y, ok)
 
 
+@quiet
 def focal_to_field(x, y, *, site, wavelength, nearest=False, inverse="exact", model=None):
     """Focal plane (x, y mm) -> field (phi, theta deg, ok); Eq. 23 (see module doc for ``inverse``).
 

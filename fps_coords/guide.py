@@ -8,7 +8,7 @@ and the tangent origin (chip centre) is pixel (1024, 1024) unbinned, (512, 512) 
 
 import numpy as np
 
-from ._arrays import broadcast, finite, squeeze0
+from ._arrays import broadcast, finite, quiet, squeeze0
 from .errors import InputError
 
 CCD_PIXELS = 2048
@@ -25,6 +25,7 @@ def _bins(bin_x, bin_y):
     return out
 
 
+@quiet
 def tangent_to_guide(x, y, *, bin_x=1, bin_y=1):
     """Tangent (x, y mm) -> guide CCD (x_pix, y_pix, on_chip); Eq. 17-18.
 
@@ -38,6 +39,7 @@ def tangent_to_guide(x, y, *, bin_x=1, bin_y=1):
     return squeeze0(xp, yp, on)
 
 
+@quiet
 def guide_to_tangent(x_pix, y_pix, *, bin_x=1, bin_y=1):
     """Guide CCD (x_pix, y_pix) -> tangent (x, y mm, on_chip); the inverse of Eq. 17-18."""
     bx, by = _bins(bin_x, bin_y)

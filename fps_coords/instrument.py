@@ -27,7 +27,7 @@ from . import positioner as _pos
 from . import sky as _sky
 from . import tangent as _tan
 from . import wok as _wok
-from ._arrays import broadcast, scalar
+from ._arrays import broadcast, quiet, scalar
 from .calibration import fiber_name, load_metrology
 from .errors import ConfigurationError
 from .sites import get_site
@@ -120,6 +120,7 @@ class Instrument:
                     alpha_offset=r.alpha_offset[idx], beta_offset=r.beta_offset[idx])
 
     # ---------------------------------------------------------------- conversion
+    @quiet
     def convert(self, a, b, *, from_frame, to_frame, observation=None, robot=None, gfa=None, fiber="boss",
                 wavelength=None, pmra=0.0, pmdec=0.0, parallax=0.0, radial_velocity=0.0, epoch=2000.0,
                 bin_x=1, bin_y=1, inverse="exact", nearest=False, intermediate=False):

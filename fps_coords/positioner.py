@@ -33,7 +33,7 @@ with beta outside [0, 180], gets NaN angles and ``reachable = False``, never an 
 
 import numpy as np
 
-from ._arrays import broadcast, finite, squeeze0, wrap360
+from ._arrays import broadcast, finite, quiet, squeeze0, wrap360
 
 D2R = np.pi / 180.0
 R2D = 180.0 / np.pi
@@ -42,6 +42,7 @@ R2D = 180.0 / np.pi
 BETA_MIN, BETA_MAX = 0.0, 180.0
 
 
+@quiet
 def positioner_to_tangent(alpha, beta, *, alpha_length, fiber_x, fiber_y, alpha_offset=0.0, beta_offset=0.0):
     """Commanded (alpha, beta deg) -> fibre position in tangent coordinates (x, y mm, ok); Eq. 19-21.
 
@@ -61,6 +62,7 @@ def positioner_to_tangent(alpha, beta, *, alpha_length, fiber_x, fiber_y, alpha_
     return squeeze0(x, y, ok)
 
 
+@quiet
 def tangent_to_positioner(x, y, *, alpha_length, fiber_x, fiber_y, alpha_offset=0.0, beta_offset=0.0):
     """Tangent (x, y mm) -> commanded (alpha, beta deg, reachable); closed-form inverse of Eq. 21.
 

@@ -23,7 +23,7 @@ from collections import namedtuple
 import erfa
 import numpy as np
 
-from ._arrays import broadcast, broadcast_shape, finite, scalar, squeeze0, wrap360
+from ._arrays import broadcast, broadcast_shape, finite, quiet, scalar, squeeze0, wrap360
 from .errors import InputError
 from .iers import earth_orientation
 from .sites import get_site
@@ -114,6 +114,7 @@ class AstrometryContext:
         a["pmt"] = a["pmt"] + (2000.0 - epoch)
         return a
 
+    @quiet
     def to_observed(self, ra, dec, *, pmra=0.0, pmdec=0.0, parallax=0.0, radial_velocity=0.0, epoch=2000.0):
         """ICRS (deg) -> ObservedPlace (alt, az, hour angle, dec in deg; ok = finite and above horizon)."""
         ra, dec, pmra, pmdec, parallax, rv, epoch = broadcast(
@@ -147,6 +148,7 @@ class AstrometryContext:
         ok = ok & (alt > 0.0)
         return ObservedPlace(*squeeze0(alt, az, ha, dob, ok))
 
+    @quiet
     def to_icrs(self, alt, az, *, pmra=0.0, pmdec=0.0, parallax=0.0, radial_velocity=0.0, epoch=2000.0,
                 iterations=6):
         """Observed (alt, az deg) -> ICRS (ra, dec deg, ok) at the catalogue ``epoch``.

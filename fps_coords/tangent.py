@@ -14,7 +14,7 @@ transform is planar.
 
 import numpy as np
 
-from ._arrays import broadcast, finite, squeeze0, vec2
+from ._arrays import broadcast, finite, quiet, squeeze0, vec2
 
 
 def _frame(origin, x_hat, y_hat, offset):
@@ -23,6 +23,7 @@ def _frame(origin, x_hat, y_hat, offset):
     return o[..., 0], o[..., 1], xh[..., 0], xh[..., 1], yh[..., 0], yh[..., 1], off[..., 0], off[..., 1]
 
 
+@quiet
 def wok_to_tangent(x, y, *, origin, x_hat, y_hat, offset=(0.0, 0.0)):
     """Wok (x, y mm) -> tangent (x, y mm, ok): rotate (x - x_b) onto (x_hat, y_hat), minus offset."""
     ox, oy, xx, xy, yx, yy, dx, dy = _frame(origin, x_hat, y_hat, offset)
@@ -34,6 +35,7 @@ def wok_to_tangent(x, y, *, origin, x_hat, y_hat, offset=(0.0, 0.0)):
     return squeeze0(xt, yt, finite(xt, yt))
 
 
+@quiet
 def tangent_to_wok(x, y, *, origin, x_hat, y_hat, offset=(0.0, 0.0)):
     """Tangent (x, y mm) -> wok (x, y mm, ok); the inverse of :func:`wok_to_tangent`.
 

@@ -16,7 +16,7 @@ LCO 0.9999588 (``config/sites.yaml``), refined through the night by guider feedb
 
 import numpy as np
 
-from ._arrays import broadcast, finite, squeeze0
+from ._arrays import broadcast, finite, quiet, squeeze0
 from .errors import InputError
 
 D2R = np.pi / 180.0
@@ -29,6 +29,7 @@ def _check_scale(scale):
     return s
 
 
+@quiet
 def focal_to_wok(x, y, *, position_angle, scale):
     """Focal plane (x, y mm) -> wok (x, y mm, ok): rotate by PA (deg), divide by ``scale``."""
     x, y, pa = broadcast(x=x, y=y, position_angle=position_angle)
@@ -39,6 +40,7 @@ def focal_to_wok(x, y, *, position_angle, scale):
     return squeeze0(xw, yw, finite(xw, yw))
 
 
+@quiet
 def wok_to_focal(x, y, *, position_angle, scale):
     """Wok (x, y mm) -> focal plane (x, y mm, ok); the inverse of :func:`focal_to_wok`."""
     x, y, pa = broadcast(x=x, y=y, position_angle=position_angle)
