@@ -1,0 +1,62 @@
+"""``fps-log``: inspect, export and compare MCAP logs of the node suite.
+
+    fps-log inspect night.mcap [--json]
+    fps-log export night.mcap /fps/robot/commands -o cmds.csv
+    fps-log compare night.mcap [--tolerance 1e-9] [--all-robots]
+
+Exit status: 0 on success (compare: within the tolerance), 1 when compare finds larger
+differences or missing commands, 2 for a damaged or unreadable log.
+"""
+
+import argparse
+import json
+import sys
+
+from .errors import LogError
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="fps-log", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    a = sub.add_parser("inspect", help="topics, types, counts, rates, time span, metadata")
+    a.add_argument("log")
+    a.add_argument("--json", action="store_true")
+    a.add_argument("--recover", action="store_true", help="summarise what is readable of a damaged log")
+    e = sub.add_parser("export", help="one topic to CSV")
+    e.add_argument("log")
+    e.add_argument("topic")
+    e.add_argument("-o", "--output", default="-")
+    c = sub.add_parser("compare", help="recompute the robot commands with live field and robot nodes")
+    c.add_argument("log")
+    c.add_argument("--tolerance", type=float, default=1e-9, help="deg (default 1e-9)")
+    c.add_argument("--all-robots", action="store_true", help="print every robot, not only those out of tolerance")
+    opts = p.parse_args(argv)
+    try:
+        if opts.command == "inspect":
+            from .inspect import format_summary, summary
+            from .reader import LogReader
+
+            s = summary(LogReader(opts.log, recover=opts.recover))
+            print(json.dumps(s, indent=1, default=str) if opts.json else format_summary(s))
+            return 0
+        if opts.command == "export":
+            from .inspect import export_csv
+
+            n = export_csv(opts.log, opts.topic, sys.stdout if opts.output == "-" else opts.output)
+            print(f"fps-log: {n} rows", file=sys.stderr)
+            return 0
+        from fps_msgs_py import configure_ros_environment
+
+        from .compare import compare
+
+        configure_ros_environment()
+        result = compare(opts.log, opts.tolerance)
+        print("\n".join(result.lines(opts.all_robots)))
+        return 0 if result.ok else 1
+    except LogError as exc:
+        print(f"fps-log: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

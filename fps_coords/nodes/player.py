@@ -1,0 +1,157 @@
+"""Player node (``fps-replay``): publish a log's messages on their topics with their QoS.
+
+``python -m fps_coords.nodes.player night.mcap [--speed 2 | --fast] [--clock] [--loop]
+[--topics /fps/boresight /fps/design/targets ...] [--remap /a:=/b ...] [--start S] [--end S]
+[--wait-subscribers SECONDS] [--ros-args ...]``
+
+Timing: at the original log-time spacing divided by ``--speed`` (``--fast``: as fast as
+possible). ``--clock`` publishes ``/clock`` (best effort) from the log's time (the log time of
+the playback cursor, every ``--clock-hz`` and before every message) so nodes on sim time follow
+it; the log's own ``/clock`` topic is then not replayed. QoS: the contract's profile for suite
+topics (latched topics stay latched), else the recorded offered profile. ``--start``/``--end``
+are seconds from the log's start. Exits 0 when the log is played (never with ``--loop``).
+"""
+
+import argparse
+import signal
+import sys
+import threading
+import time
+
+from ..log.msgdef import message_class
+from ..log.player import PlaybackPlan, parse_remaps
+from ..log.qos import topic_qos
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="fps-replay", description=__doc__.splitlines()[0])
+    p.add_argument("log")
+    p.add_argument("--topics", nargs="+", default=None)
+    p.add_argument("--remap", nargs="+", default=[], help="/from:=/to")
+    p.add_argument("--speed", type=float, default=1.0)
+    p.add_argument("--fast", action="store_true", help="as fast as possible")
+    p.add_argument("--clock", action="store_true", help="publish /clock from the log's time")
+    p.add_argument("--clock-hz", type=float, default=100.0)
+    p.add_argument("--start", type=float, default=None, help="s from the log's start")
+    p.add_argument("--end", type=float, default=None, help="s from the log's start")
+    p.add_argument("--loop", action="store_true")
+    p.add_argument("--wait-subscribers", type=float, default=0.0,
+                   help="wait up to this many s until every output topic has a subscriber")
+    return p
+
+
+class Player:
+    """Publishes a :class:`PlaybackPlan` from ``node``; :meth:`step` publishes what is due and
+    returns the seconds until the next item (None when finished)."""
+
+    def __init__(self, node, plan, clock=False, clock_hz=100.0):
+        from rosgraph_msgs.msg import Clock
+
+        from fps_msgs_py.topics import CLOCK_TOPIC
+
+        self.node, self.plan, self.clock = node, plan, clock
+        self.pubs = {}
+        for out, type_name, src, qos_text in plan.outputs():
+            if clock and src == CLOCK_TOPIC.name:
+                continue
+            self.pubs[out] = node.create_publisher(message_class(type_name), out, topic_qos(src, qos_text))
+        self._Clock = Clock
+        self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC.name, CLOCK_TOPIC.qos) if clock else None
+        self._items = plan.items()
+        self._next = next(self._items, None)
+        self.t0 = None
+        self.log0 = self._next[3] if self._next else None
+        self.cursor_ns = self.log0
+        self.published = 0
+        self.lateness = []  # s late per message (wall publish - due)
+        if clock:
+            node.create_timer(1.0 / clock_hz, self.publish_clock)
+
+    def publish_clock(self):
+        if self.clock_pub is None or self.cursor_ns is None:
+            return
+        if self.t0 is not None and self.plan.speed and self._next is not None:
+            self.cursor_ns = max(self.cursor_ns, self.log0 + int((time.monotonic() - self.t0) * self.plan.speed * 1e9))
+        from fps_msgs_py.stamps import ns_to_stamp
+
+        self.clock_pub.publish(self._Clock(clock=ns_to_stamp(self.cursor_ns)))
+
+    def step(self):
+        if self.t0 is None:
+            self.t0 = time.monotonic()
+        while self._next is not None:
+            due, topic, data, log_ns = self._next
+            now = time.monotonic() - self.t0
+            if due > now:
+                return due - now
+            pub = self.pubs.get(topic)
+            if pub is not None:
+                if self.clock_pub is not None:
+                    self.cursor_ns = log_ns
+                    self.publish_clock()
+                pub.publish(data)
+                self.published += 1
+                self.lateness.append(time.monotonic() - self.t0 - due)
+            self._next = next(self._items, None)
+        return None
+
+    def wait_for_subscribers(self, executor, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p in self.pubs.values()):
+            executor.spin_once(timeout_sec=0.05)
+
+    def run(self, executor, stop=None):
+        """Play to the end (or until ``stop`` is set), spinning ``executor`` meanwhile."""
+        stop = stop or threading.Event()
+        while not stop.is_set():
+            wait = self.step()
+            if wait is None:
+                return True
+            if wait > 0.002:
+                executor.spin_once(timeout_sec=min(wait - 0.001, 0.05))
+            else:
+                time.sleep(max(wait, 0.0))
+        return False
+
+
+def main(args=None):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from fps_msgs_py import configure_ros_environment
+
+    args = sys.argv if args is None else args
+    configure_ros_environment()
+    user = rclpy.utilities.remove_ros_args(args)[1:]
+    opts = build_parser().parse_args(user)
+    plan = PlaybackPlan(opts.log, topics=opts.topics, remap=parse_remaps(opts.remap),
+                        start_ns=None if opts.start is None else int(opts.start * 1e9),
+                        end_ns=None if opts.end is None else int(opts.end * 1e9),
+                        speed=0.0 if opts.fast else opts.speed, loop=opts.loop)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
+    node = rclpy.create_node("player")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        player = Player(node, plan, clock=opts.clock, clock_hz=opts.clock_hz)
+        if opts.wait_subscribers > 0:
+            player.wait_for_subscribers(executor, opts.wait_subscribers)
+        finished = player.run(executor, stop)
+        if finished:  # let reliable subscribers take the last messages before the publishers go
+            deadline = time.monotonic() + 0.5
+            while time.monotonic() < deadline and not stop.is_set():
+                executor.spin_once(timeout_sec=0.05)
+        print(f"player: published {player.published} messages", file=sys.stderr, flush=True)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
