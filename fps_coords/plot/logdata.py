@@ -1,0 +1,350 @@
+"""What the pictures need from an MCAP log of the node suite, as numpy arrays.
+
+Reads with :class:`fps_coords.log.reader.LogReader`. Messages are taken raw (CDR bytes) and
+selected by their header stamp (the first 8 bytes after the CDR header: the time the values were
+computed for, UTC), so only the messages a picture uses are deserialised and decoded: a whole
+night's log (tens of thousands of robot tables) reads in seconds.
+
+* :func:`wok_rows` -> the rows for one wok picture at a time or of a field;
+* :func:`read_night` -> a :class:`NightData`: boresight, guider scale, robot-status counts per
+  update (decimated to one every ``status_every_s``), per-field target radii, truth.
+
+A log without a topic a picture needs raises :class:`MissingTopics` naming what is missing and
+what the log has (the CLI exits 2).
+
+Truth (the simulator's true scale) is looked for in, in order: a metadata record whose name
+contains ``truth`` with a time key (``truth_time_s``, ``time_s``, ``t_s``; or ``truth_time_ns``,
+``time_ns``) and a scale key (``truth_scale``, ``scale``) holding a JSON list or comma /
+space separated numbers; then a topic whose name contains ``truth`` (PointCloud2 with a ``scale``
+column, or a message with a ``data`` number), stamped by its header or log time. None found:
+``NightData.truth`` is None and the plots say so.
+"""
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fps_msgs_py.flags import RobotFlags, Site
+
+from ..errors import FPSError
+
+BORESIGHT = "/fps/boresight"
+GUIDER_SCALE = "/fps/guider/scale"
+ROBOT_STATUS = "/fps/robot/status"
+WOK_TARGETS = "/fps/field/wok_targets"
+DESIGN_FIELD = "/fps/design/field"
+GUIDER_EXPECTED = "/fps/guider/expected"
+GUIDER_CENTROIDS = "/fps/guider/centroids"
+
+
+class MissingTopics(FPSError):
+    """The log lacks topics a picture needs. ``missing``: their names; ``present``: the log's."""
+
+    def __init__(self, path, what, missing, present):
+        self.missing, self.present = list(missing), list(present)
+        have = ", ".join(f"{n} ({c})" for n, c in present) if present else "no topics at all"
+        super().__init__(f"{path}: {what} needs {', '.join(self.missing)} with at least one message; "
+                         f"the log has {have}")
+
+
+def _topic(name):
+    from fps_msgs_py import topics
+
+    return {t.name: t for t in topics.TOPICS.values()}[name]
+
+
+def open_log(path):
+    """A :class:`fps_coords.log.reader.LogReader` of ``path``."""
+    from ..log.reader import LogReader
+
+    return LogReader(path)
+
+
+def _require(reader, names, what):
+    counts = {t.name: t.count for t in reader.topics()}
+    missing = [n for n in names if counts.get(n, 0) == 0]
+    if missing:
+        raise MissingTopics(reader.path, what, missing, [(n, c) for n, c in sorted(counts.items()) if c])
+    return counts
+
+
+def _stamp(data, log_time):
+    from ..log.msgdef import cdr_leading_stamp_ns
+
+    s = cdr_leading_stamp_ns(data)
+    return log_time if s is None else s
+
+
+def _decode(reader, topic, data):
+    from rclpy.serialization import deserialize_message
+
+    t = _topic(topic)
+    return t.from_msg(deserialize_message(data, t.msg_type))
+
+
+def _columns(rows):
+    return {n: rows[n] for n in rows.dtype.names}
+
+
+def site_of(reader, default="APO"):
+    """Site name of a log: metadata (a ``site`` key in any record), else the design field, else ``default``."""
+    for rec in reader.metadata.values():
+        for k in ("site", "site_name"):
+            if k in rec and str(rec[k]).upper() in ("APO", "LCO"):
+                return str(rec[k]).upper()
+    for m in reader.messages(topics=[DESIGN_FIELD], raw=True):
+        return Site(int(_decode(reader, DESIGN_FIELD, m.message)[0]["site_code"])).name
+    return default
+
+
+# --------------------------------------------------------------------------- wok picture
+@dataclass
+class WokRows:
+    """Decoded rows for one wok picture (column dicts; None where the log has none)."""
+
+    site: str
+    status: dict
+    wok: dict
+    boresight: dict
+    design: dict
+    expected: dict
+    centroids: dict
+    time_ns: int
+
+
+def wok_rows(path, *, time_ns=None, field_id=None):
+    """Rows for the wok at ``time_ns`` (the last robot status stamped at or before it) or of
+    ``field_id`` (its first robot status); neither: the last robot status of the log. Every other
+    topic: its last message stamped at or before the chosen status (wok targets: the one with the
+    same stamp when there is one)."""
+    from ..errors import ConfigurationError
+
+    with open_log(path) as reader:
+        _require(reader, [ROBOT_STATUS], "a wok picture")
+        site = site_of(reader)
+        chosen = None
+        if field_id is None:
+            for m in reader.messages(topics=[ROBOT_STATUS], raw=True):
+                s = _stamp(m.message, m.log_time_ns)
+                if time_ns is None or s <= time_ns:
+                    if chosen is None or s >= chosen[0]:
+                        chosen = (s, m.message)
+        else:
+            for m in reader.messages(topics=[ROBOT_STATUS], raw=True):
+                rows = _decode(reader, ROBOT_STATUS, m.message)
+                if len(rows) and int(rows["field_id"][0]) == int(field_id):
+                    chosen = (_stamp(m.message, m.log_time_ns), m.message)
+                    break
+        if chosen is None:
+            what = f"field {field_id}" if field_id is not None else f"time {time_ns} ns (UTC)"
+            raise ConfigurationError(f"{path}: no robot status for {what}")
+        t = chosen[0]
+        latest = {}
+        for m in reader.messages(topics=[WOK_TARGETS, BORESIGHT, DESIGN_FIELD, GUIDER_EXPECTED, GUIDER_CENTROIDS],
+                                 raw=True):
+            s = _stamp(m.message, m.log_time_ns)
+            if m.topic == DESIGN_FIELD:
+                s = min(s, t)  # latched design: loaded once, whatever its stamp
+            if s <= t:
+                prev = latest.get(m.topic)
+                if prev is None or s >= prev[0] or (m.topic == WOK_TARGETS and s == t):
+                    if not (m.topic == WOK_TARGETS and prev is not None and prev[0] == t and s != t):
+                        latest[m.topic] = (s, m.message)
+        dec = {k: _columns(_decode(reader, k, v[1])) for k, v in latest.items()}
+        return WokRows(site, _columns(_decode(reader, ROBOT_STATUS, chosen[1])), dec.get(WOK_TARGETS),
+                       dec.get(BORESIGHT), dec.get(DESIGN_FIELD), dec.get(GUIDER_EXPECTED),
+                       dec.get(GUIDER_CENTROIDS), t)
+
+
+def scene_from_log(path, *, time_ns=None, field_id=None, instrument=None):
+    """A :class:`~fps_coords.plot.scene.WokScene` from a log (see :func:`wok_rows`)."""
+    from ..instrument import Instrument
+    from .scene import scene_from_rows
+
+    r = wok_rows(path, time_ns=time_ns, field_id=field_id)
+    inst = instrument if instrument is not None else Instrument(r.site)
+    design_id, pa = -1, float("nan")
+    if r.design is not None:
+        design_id = int(r.design["design_id"][0])
+        pa = float(r.design["position_angle"][0])
+    if r.boresight is not None:
+        pa = float(r.boresight["position_angle"][0])
+    scene = scene_from_rows(inst, r.status, r.wok, guide_expected=r.expected, guide_measured=r.centroids,
+                            design_id=design_id, position_angle=pa, time_ns=r.time_ns, source=f"log {path}")
+    if r.wok is None:
+        scene.notes.append(f"no {WOK_TARGETS} in the log: targets not drawn")
+    return scene
+
+
+# --------------------------------------------------------------------------- night
+@dataclass
+class NightData:
+    """A night from a log (times are header stamps, UTC ns).
+
+    ``boresight``: {time_ns, field_id, alt, az, parallactic_angle}; ``scale``: {time_ns, field_id,
+    scale, applied_scale, accepted, rms, n_stars}; ``status``: {time_ns, field_id, reached,
+    unreachable, collision, unassigned} (robot counts per decoded update); ``field_radius``:
+    {field_id: (rms, max) mm of the field's target radii on the wok}; ``truth``: (time_ns, scale)
+    or None, with ``truth_source``; ``site``, ``base_scale`` (the site's default, the ppm zero);
+    ``topics`` {name: count}; ``metadata``.
+    """
+
+    site: str
+    base_scale: float
+    boresight: dict
+    scale: dict
+    status: dict
+    field_radius: dict
+    truth: tuple = None
+    truth_source: str = ""
+    topics: dict = field(default_factory=dict)
+    metadata: dict = field(default_factory=dict)
+    path: str = ""
+
+    @property
+    def start_ns(self):
+        t = [a["time_ns"][0] for a in (self.boresight, self.scale, self.status) if len(a["time_ns"])]
+        return int(min(t)) if t else 0
+
+    def field_ids(self):
+        ids = np.concatenate([self.boresight["field_id"], self.scale["field_id"], self.status["field_id"]])
+        return [int(i) for i in sorted(set(ids.tolist())) if i >= 0]
+
+
+def _numbers(text):
+    text = str(text).strip()
+    try:
+        v = json.loads(text)
+        return np.asarray(v, float).ravel()
+    except (ValueError, TypeError):
+        return np.asarray([float(t) for t in text.replace(",", " ").split()], float)
+
+
+def truth_from_metadata(metadata):
+    """(time_ns, scale) arrays from a metadata record whose name contains 'truth', or None."""
+    for name, rec in metadata.items():
+        if "truth" not in name.lower():
+            continue
+        t = s = None
+        for k, mult in (("truth_time_s", 1e9), ("time_s", 1e9), ("t_s", 1e9), ("truth_time_ns", 1), ("time_ns", 1)):
+            if k in rec:
+                try:
+                    t = _numbers(rec[k]) * mult
+                except ValueError:
+                    continue
+                break
+        for k in ("truth_scale", "scale"):
+            if k in rec:
+                try:
+                    s = _numbers(rec[k])
+                except ValueError:
+                    continue
+                break
+        if t is not None and s is not None and len(t) == len(s) and len(t):
+            return t.astype(np.float64), s, f"metadata record {name!r}"
+    return None
+
+
+def _truth_from_topic(reader, counts):
+    from rclpy.serialization import deserialize_message
+
+    from ..log.msgdef import message_class
+
+    for name in sorted(counts):
+        if "truth" not in name.lower() or not counts[name]:
+            continue
+        cls = message_class(reader.type_name(name))
+        ts, ss = [], []
+        for m in reader.messages(topics=[name], raw=True):
+            msg = deserialize_message(m.message, cls)
+            if hasattr(msg, "fields") and hasattr(msg, "point_step"):
+                from fps_msgs_py.pointcloud import point_cloud_to_records
+
+                rows = point_cloud_to_records(msg)
+                if "scale" not in rows.dtype.names:
+                    break
+                val = float(rows["scale"][0])
+            elif hasattr(msg, "data") and np.ndim(msg.data) == 0:
+                val = float(msg.data)
+            else:
+                break
+            ts.append(_stamp(m.message, m.log_time_ns) if hasattr(msg, "header") else m.log_time_ns)
+            ss.append(val)
+        if ts:
+            return np.asarray(ts, float), np.asarray(ss, float), f"topic {name}"
+    return None
+
+
+def read_night(path, *, status_every_s=30.0):
+    """A :class:`NightData` of the log at ``path``. Needs BORESIGHT and GUIDER_SCALE (robot status
+    and wok targets are optional: without them the reachable counts / placement error are empty).
+    Robot status is decoded at most once per ``status_every_s`` of stamp time, plus the first of
+    every field (the counts change only with the field)."""
+    from ..sites import get_site
+
+    with open_log(path) as reader:
+        counts = _require(reader, [BORESIGHT, GUIDER_SCALE], "a night plot")
+        site = site_of(reader)
+        b = {k: [] for k in ("time_ns", "field_id", "alt", "az", "parallactic_angle")}
+        sc = {k: [] for k in ("time_ns", "field_id", "scale", "applied_scale", "accepted", "rms", "n_stars")}
+        st = {k: [] for k in ("time_ns", "field_id", "reached", "unreachable", "collision", "unassigned")}
+        radius = {}
+        last_status = {}
+        seen_wok = set()
+        from fps_msgs_py.topics import BORESIGHT as BT, GUIDER_SCALE as GT
+
+        from rclpy.serialization import deserialize_message
+
+        for m in reader.messages(topics=[BORESIGHT, GUIDER_SCALE, ROBOT_STATUS, WOK_TARGETS], raw=True):
+            t = _stamp(m.message, m.log_time_ns)
+            if m.topic == BORESIGHT:
+                row = BT.from_msg(deserialize_message(m.message, BT.msg_type))[0]
+                b["time_ns"].append(t)
+                for k in ("field_id", "alt", "az", "parallactic_angle"):
+                    b[k].append(row[k])
+            elif m.topic == GUIDER_SCALE:
+                row = GT.from_msg(deserialize_message(m.message, GT.msg_type))[0]
+                sc["time_ns"].append(t)
+                for k in ("field_id", "scale", "applied_scale", "accepted", "rms", "n_stars"):
+                    sc[k].append(row[k])
+            elif m.topic == ROBOT_STATUS:
+                # The counts change with the field: decode the first status after a field change
+                # (seen on the boresight, which precedes it) and then one every status_every_s.
+                cur = int(b["field_id"][-1]) if b["field_id"] else None
+                prev = last_status.get(cur)
+                if cur is not None and prev is not None and t - prev < status_every_s * 1e9:
+                    continue
+                rows = _decode(reader, ROBOT_STATUS, m.message)
+                fid = int(rows["field_id"][0]) if len(rows) else -1
+                last_status[fid] = last_status[cur] = t
+                f = rows["flags"]
+                st["time_ns"].append(t)
+                st["field_id"].append(fid)
+                st["unassigned"].append(int(((f & int(RobotFlags.UNASSIGNED_PARKED)) != 0).sum()))
+                st["unreachable"].append(int(((f & int(RobotFlags.UNREACHABLE)) != 0).sum()))
+                st["collision"].append(int(((f & int(RobotFlags.COLLISION_FALLBACK)) != 0).sum()))
+                st["reached"].append(int((f == 0).sum()))
+            elif m.topic == WOK_TARGETS:
+                # One wok table per field is enough for the radii (targets drift by microns).
+                cur = int(b["field_id"][-1]) if b["field_id"] else None
+                if cur in radius or cur in seen_wok:
+                    continue
+                seen_wok.add(cur)
+                rows = _decode(reader, WOK_TARGETS, m.message)
+                if not len(rows):
+                    continue
+                fid = int(rows["field_id"][0])
+                seen_wok.add(fid)
+                r = np.hypot(rows["x_wok"], rows["y_wok"])
+                r = r[np.isfinite(r) & (rows["positioner_id"] >= 0)]
+                radius[fid] = (float(np.sqrt(np.mean(r * r))), float(r.max())) if len(r) else (0.0, 0.0)
+        truth = truth_from_metadata(reader.metadata) or _truth_from_topic(reader, counts)
+        meta = dict(reader.metadata)
+    arrays = lambda d: {k: np.asarray(v) for k, v in d.items()}  # noqa: E731
+    b, sc, st = arrays(b), arrays(sc), arrays(st)
+    for d in (b, sc, st):
+        d["time_ns"] = d["time_ns"].astype(np.int64)
+    base = get_site(site).scale
+    return NightData(site, base, b, sc, st, radius, truth[:2] if truth else None, truth[2] if truth else "",
+                     counts, meta, str(path))

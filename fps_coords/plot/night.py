@@ -1,0 +1,154 @@
+"""Time plots of a night (matplotlib, Agg) from a :class:`~fps_coords.plot.logdata.NightData`.
+
+Panels, x = hours since the first stamp of the night (UTC), fields shaded alternately:
+
+1. boresight altitude and parallactic angle (deg)                 gids ``altitude``, ``parallactic_angle``
+2. guider scale, ppm from the site's default scale: measured fits ``scale_measured`` (rejected fits
+   ``scale_rejected``), applied ``scale_applied``, truth ``scale_truth`` (when the log has it)
+3. fibre placement error from scale (um): RMS and max over the field's targets of
+   r * |s_ref / s_applied - 1|, s_ref the truth (else the guider's measured scale)  ``placement_rms``, ``placement_max``
+4. reachable targets (robots on target) per robot-status update   ``reachable``, ``unreachable``, ``collision``
+
+:func:`night_series` gives the plotted arrays (so tests compare them with the input).
+"""
+
+import numpy as np
+
+from .wok import pyplot
+
+
+def _ppm(scale, base):
+    return (np.asarray(scale, float) / base - 1.0) * 1e6
+
+
+def night_series(night, field_id=None):
+    """The arrays the night figure plots: {name: (x_hours, y)}, plus ``t0_ns`` and ``truth_note``.
+
+    ``field_id``: only that field's rows (the per-field plots of the report)."""
+    t0 = night.start_ns
+
+    def sel(d):
+        return np.ones(len(d["time_ns"]), bool) if field_id is None else d["field_id"] == field_id
+
+    def hours(t):
+        return (np.asarray(t, np.int64) - t0) / 3.6e12
+
+    b, s, st = night.boresight, night.scale, night.status
+    mb, ms, mt = sel(b), sel(s), sel(st)
+    out = dict(t0_ns=t0)
+    out["altitude"] = (hours(b["time_ns"][mb]), np.asarray(b["alt"], float)[mb])
+    out["parallactic_angle"] = (hours(b["time_ns"][mb]), np.asarray(b["parallactic_angle"], float)[mb])
+    acc = np.asarray(s["accepted"], bool)[ms]
+    ts = s["time_ns"][ms]
+    meas = np.asarray(s["scale"], float)[ms]
+    appl = np.asarray(s["applied_scale"], float)[ms]
+    out["scale_measured"] = (hours(ts[acc]), _ppm(meas[acc], night.base_scale))
+    out["scale_rejected"] = (hours(ts[~acc]), _ppm(meas[~acc], night.base_scale))
+    out["scale_applied"] = (hours(ts), _ppm(appl, night.base_scale))
+    if night.truth is not None:
+        tt, tv = night.truth
+        keep = np.ones(len(tt), bool)
+        if len(ts):
+            keep = (tt >= ts.min() - 60e9) & (tt <= ts.max() + 60e9)
+        out["scale_truth"] = (hours(np.asarray(tt)[keep]), _ppm(np.asarray(tv)[keep], night.base_scale))
+        ref = np.interp(ts.astype(float), np.asarray(tt, float), np.asarray(tv, float))
+        out["truth_note"] = f"truth from {night.truth_source}"
+    else:
+        ref = meas
+        out["truth_note"] = "no truth in the log: placement error vs the guider's measured scale"
+    fids = np.asarray(s["field_id"])[ms]
+    rms_r = np.array([night.field_radius.get(int(f), (np.nan, np.nan))[0] for f in fids], float)
+    max_r = np.array([night.field_radius.get(int(f), (np.nan, np.nan))[1] for f in fids], float)
+    frac = np.abs(ref / appl - 1.0)
+    out["placement_rms"] = (hours(ts), rms_r * frac * 1000.0)
+    out["placement_max"] = (hours(ts), max_r * frac * 1000.0)
+    for k in ("reached", "unreachable", "collision"):
+        out["reachable" if k == "reached" else k] = (hours(st["time_ns"][mt]), np.asarray(st[k], float)[mt])
+    return out
+
+
+def _field_spans(night, field_id=None):
+    """[(field_id, h0, h1)] from the boresight stamps."""
+    b = night.boresight
+    t0 = night.start_ns
+    out = []
+    for f in night.field_ids():
+        if field_id is not None and f != field_id:
+            continue
+        t = b["time_ns"][b["field_id"] == f]
+        if len(t):
+            out.append((f, (t.min() - t0) / 3.6e12, (t.max() - t0) / 3.6e12))
+    return out
+
+
+def draw_night(night, field_id=None, *, figsize=(12, 11), dpi=100):
+    """The night figure (four panels, see the module doc); ``field_id`` restricts it to one field."""
+    from ..times import jd_to_iso, unix_ns_to_jd
+
+    plt = pyplot()
+    series = night_series(night, field_id)
+    fig, axes = plt.subplots(4, 1, figsize=figsize, dpi=dpi, sharex=True)
+    spans = _field_spans(night, field_id)
+    for ax in axes:
+        for k, (f, h0, h1) in enumerate(spans):
+            ax.axvspan(h0, h1, color="#f0f0f0" if k % 2 else "#e4ecf7", zorder=0, linewidth=0)
+        ax.grid(True, linewidth=0.3, alpha=0.6)
+    for f, h0, h1 in spans:
+        axes[0].text((h0 + h1) / 2, 1.01, str(f), transform=axes[0].get_xaxis_transform(), ha="center", fontsize=7)
+
+    ax = axes[0]
+    x, y = series["altitude"]
+    ax.plot(x, y, color="#1f77b4", linewidth=1.0, gid="altitude", label="boresight altitude")
+    ax.set_ylabel("altitude (deg)")
+    ax2 = ax.twinx()
+    x, y = series["parallactic_angle"]
+    ax2.plot(x, y, color="#ff7f0e", linewidth=1.0, gid="parallactic_angle", label="parallactic angle")
+    ax2.set_ylabel("parallactic angle (deg)")
+    h1_, l1 = ax.get_legend_handles_labels()
+    h2_, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1_ + h2_, l1 + l2, loc="lower right", fontsize=7)
+
+    ax = axes[1]
+    x, y = series["scale_measured"]
+    ax.plot(x, y, ".", color="#7f7f7f", markersize=2, gid="scale_measured", label="guider-measured (accepted fits)")
+    x, y = series["scale_rejected"]
+    ax.plot(x, y, "x", color="#d62728", markersize=3, gid="scale_rejected", label=f"rejected fits ({len(x)})")
+    x, y = series["scale_applied"]
+    ax.plot(x, y, color="#2ca02c", linewidth=1.4, gid="scale_applied", label="applied")
+    if "scale_truth" in series:
+        x, y = series["scale_truth"]
+        ax.plot(x, y, "--", color="k", linewidth=1.0, gid="scale_truth", label="truth (simulator)")
+    else:
+        ax.plot([], [], " ", label="truth: not in this log")
+    ax.set_ylabel(f"scale (ppm from {night.base_scale:.7f})")
+    ax.legend(loc="upper right", fontsize=7)
+
+    ax = axes[2]
+    x, y = series["placement_rms"]
+    ax.plot(x, y, color="#9467bd", linewidth=1.0, gid="placement_rms", label="RMS over targets")
+    x, y = series["placement_max"]
+    ax.plot(x, y, color="#8c564b", linewidth=0.8, gid="placement_max", label="max over targets")
+    ax.set_ylabel("placement error\nfrom scale (um)")
+    ax.legend(loc="upper right", fontsize=7, title=series["truth_note"], title_fontsize=7)
+
+    ax = axes[3]
+    for key, colour, label in (("reachable", "#1f77b4", "robots on target"), ("unreachable", "#e08a00", "unreachable"),
+                               ("collision", "#d62728", "lost to collision")):
+        x, y = series[key]
+        ax.step(x, y, where="post", color=colour, linewidth=1.0, gid=key, label=label)
+    ax.set_ylabel("targets")
+    ax.set_xlabel(f"hours since {jd_to_iso(*unix_ns_to_jd(series['t0_ns']), ndp=0)} UTC")
+    ax.legend(loc="center right", fontsize=7)
+    what = f"field {field_id}" if field_id is not None else f"{len(night.field_ids())} fields"
+    fig.suptitle(f"{night.site} night: {what}   ({night.path})", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def find_line(fig, gid):
+    """The first Line2D with ``gid`` in any axes of ``fig`` (None if none)."""
+    for ax in fig.axes:
+        for line in ax.lines:
+            if line.get_gid() == gid:
+                return line
+    return None
