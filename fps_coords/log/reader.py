@@ -52,11 +52,12 @@ class LogReader:
         self.path = str(path)
         self.recover = recover
         self.damage = None
+        self._fd = None
         try:
-            self._fh = open(self.path, "rb")
+            self._fd = os.open(self.path, os.O_RDONLY)
         except OSError as exc:
             raise LogError(f"cannot open log: {exc.strerror}", path=self.path) from None
-        self.size = os.fstat(self._fh.fileno()).st_size
+        self.size = os.fstat(self._fd).st_size
         self.schemas = {}  # id -> Schema
         self.channels = {}  # id -> Channel
         self.counts = collections.Counter()  # channel id -> messages
@@ -66,8 +67,8 @@ class LogReader:
         self._chunk_indexes = None
         self._data_end = self.size
         self._classes = {}
-        if self._fh.read(8) != MAGIC:
-            self._fh.close()
+        if os.pread(self._fd, 8, 0) != MAGIC:
+            self.close()
             raise LogError("not an MCAP file (bad magic)", path=self.path, offset=0)
         self.has_summary = self._read_summary()
         if not self.has_summary:
@@ -84,10 +85,8 @@ class LogReader:
 
     def _records(self, offset, end):
         """Yield (offset, opcode, body) from ``offset`` until ``end``/a footer; LogError on truncation."""
-        fh = self._fh
-        fh.seek(offset)
         while offset < end:
-            head = fh.read(9)
+            head = os.pread(self._fd, 9, offset)
             if len(head) < 9:
                 raise LogError(f"truncated: record header cut after {len(head)} of 9 bytes", path=self.path,
                                offset=offset)
@@ -95,7 +94,7 @@ class LogReader:
             if length > self.size - offset - 9:
                 raise LogError(f"truncated: record (opcode 0x{opcode:02x}) of {length} bytes runs past the end "
                                f"of the file ({self.size} bytes)", path=self.path, offset=offset)
-            body = fh.read(length)
+            body = os.pread(self._fd, length, offset + 9)
             yield offset, opcode, body
             offset += 9 + length
             if opcode == Opcode.FOOTER:
@@ -108,8 +107,7 @@ class LogReader:
     def _read_summary(self):
         if self.size < 8 + _FOOTER_LEN + 8:
             return False
-        self._fh.seek(self.size - 8 - _FOOTER_LEN)
-        tail = self._fh.read(_FOOTER_LEN + 8)
+        tail = os.pread(self._fd, _FOOTER_LEN + 8, self.size - 8 - _FOOTER_LEN)
         if tail[-8:] != MAGIC or tail[0] != Opcode.FOOTER:
             return False
         try:
@@ -193,7 +191,7 @@ class LogReader:
             if self.damage is None:
                 self.damage = err
             if not self.recover:
-                self._fh.close()
+                self.close()
                 raise LogError(f"{str(err).rsplit(' (', 1)[0]}; LogReader(path, recover=True) reads the "
                                f"{sum(self.counts.values())} messages before it", path=self.path,
                                offset=err.offset) from None
@@ -315,7 +313,13 @@ class LogReader:
                     yield m
 
     def close(self):
-        self._fh.close()
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __del__(self):  # readers handed around (summary(path), PlaybackPlan(path)) close with their last reference
+        if getattr(self, "_fd", None) is not None:
+            self.close()
 
     def __enter__(self):
         return self
