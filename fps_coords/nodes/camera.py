@@ -1,7 +1,10 @@
 """Simulated guide cameras: centroids of the design's guide stars as the true sky shows them.
 
 Parameters: ``site``; ``true_scale`` (0 = the site's default), ``rotation`` (deg), ``offset_x`` /
-``offset_y`` (mm, in the wok), ``noise_pix`` (Gaussian centroid noise, pixels), ``seed``. On
+``offset_y`` (mm, in the wok), ``noise_pix`` (Gaussian centroid noise, pixels), ``seed``;
+``truth_time_s`` / ``truth_scale`` (optional table: a true scale varying with time, Unix seconds,
+interpolated; overrides ``true_scale``, used by the night simulator). The noise of each exposure
+is seeded by (seed, stamp), so a rerun gives the same centroids. On
 every boresight it publishes GUIDER_CENTROIDS stamped with the boresight's stamp: the library's
 wok positions at the true scale, rotated and offset, then wok -> guide pixels, plus noise.
 """
@@ -26,16 +29,23 @@ class CameraNode(FPSNode):
         self.declare("offset_y", 0.0, finite, "true offset along wok y, mm")
         self.declare("noise_pix", 0.05, non_negative, "centroid noise, pixels")
         self.declare("seed", 0, lambda v: isinstance(v, int) and v >= 0, "noise seed")
+        self.declare("truth_time_s", [0.0], lambda v: all(finite(x) for x in v), "true scale table: Unix s")
+        self.declare("truth_scale", [0.0], lambda v: all(finite(x) for x in v), "true scale table: scales")
         inst = Instrument(site)
         self.field = FieldLogic(inst)
         self.model = CameraModel(inst, true_scale=self.param("true_scale") or None, rotation=self.param("rotation"),
                                  offset_x=self.param("offset_x"), offset_y=self.param("offset_y"),
-                                 noise_pix=self.param("noise_pix"), seed=self.param("seed"))
+                                 noise_pix=self.param("noise_pix"), seed=self.param("seed"),
+                                 scale_table=self._table())
         self.stars = None
         self.pub = self.create_publisher(GUIDER_CENTROIDS.msg_type, GUIDER_CENTROIDS.name, GUIDER_CENTROIDS.qos)
         self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_guide_stars,
                                  DESIGN_GUIDE_STARS.qos)
         self.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, self.on_boresight, BORESIGHT.qos)
+
+    def _table(self):
+        ts, sc = list(self.param("truth_time_s")), list(self.param("truth_scale"))
+        return None if len(ts) < 2 else (ts, sc)
 
     def on_boresight(self, msg):
         if self.stars is None:
@@ -44,7 +54,7 @@ class CameraNode(FPSNode):
             row = BORESIGHT.from_msg(msg)[0]
             check_boresight_row(row)
             t = header_ns(msg)
-            cols = self.model.centroids(self.field.observation(row, t, self.model.true_scale), self.stars)
+            cols = self.model.centroids(self.field.observation(row, t, self.model.scale_at(t)), self.stars, t)
         except (MessageError, FPSError) as exc:
             self.problem("bad_boresight", f"ignored boresight: {exc}")
             return

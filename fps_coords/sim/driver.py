@@ -1,0 +1,204 @@
+"""The night driver: an rclpy node (own Context) that owns ``/clock`` and runs a night plan's
+slots through the suite on sim time.
+
+* ``speed=None`` (``--speed max``): lockstep. The clock is set to each boresight tick of a field's
+  window in turn and advanced only once that update's robot status (and commands) and guider scale
+  -- stamped with the tick -- have arrived, so every update is complete and a rerun is identical.
+  Between fields the clock jumps over the overhead.
+* ``speed=F``: the clock runs continuously at F x wall time (overheads included) and nodes that fall
+  behind simply see fewer updates.
+
+A field change sets the design node's ``design_file`` parameter (the design node republishes
+its design, latched; the pointing node follows the field message at once). Every message on the
+summary topics is fed to a :class:`fps_coords.sim.summary.NightSummary` as it arrives.
+"""
+
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rosgraph_msgs.msg import Clock
+
+from fps_msgs_py.stamps import ns_to_stamp, stamp_to_ns
+from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DESIGN_FIELD, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS,
+                                TOPICS, WOK_TARGETS)
+
+from ..errors import FPSError
+from .plan import hhmm
+from .summary import NightSummary
+
+N_SIM_NODES = 6  # design pointing field robot guider camera: each subscribes /clock
+WARMUP_S = 1800.0  # first update this long before the first field (older than the guider's max_age)
+
+
+class NightInterrupted(FPSError):
+    """The night was stopped (Ctrl-C) before its end."""
+
+
+class NightDriver:
+    def __init__(self, plan, slots, *, speed=None, summary=None, stop=None, log=print, timeout=30.0):
+        self.plan, self.slots, self.speed = plan, slots, speed
+        self.summary = summary if summary is not None else NightSummary()
+        self.stop = stop
+        self.log = log
+        self.timeout = float(timeout)
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("night_driver", context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.clock_pub = self.node.create_publisher(Clock, CLOCK_TOPIC.name, CLOCK_TOPIC.qos)
+        self.params = AsyncParameterClient(self.node, "design")
+        self.seen = {ROBOT_STATUS.name: set(), ROBOT_COMMANDS.name: set(), GUIDER_SCALE.name: set()}
+        self.status_field = {}
+        self.design_field = None
+        self.now_ns = 0
+        for name in (BORESIGHT.name, WOK_TARGETS.name, ROBOT_STATUS.name, ROBOT_COMMANDS.name, GUIDER_SCALE.name):
+            t = TOPICS[name]
+            self.node.create_subscription(t.msg_type, name, lambda m, n=name: self._on(n, m), t.qos)
+        self.node.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self._on_field, DESIGN_FIELD.qos)
+
+    # ------------------------------------------------------------------ plumbing
+    def _on(self, name, msg):
+        self.summary.add(name, time.time_ns(), time.time_ns(), msg)
+        if name in self.seen:
+            t = stamp_to_ns(msg.header.stamp)
+            self.seen[name].add(t)
+            if name == ROBOT_STATUS.name:
+                self.status_field.setdefault(t, self.summary.status[t][0])
+
+    def _on_field(self, msg):
+        self.design_field = int(DESIGN_FIELD.from_msg(msg)[0]["field_id"])
+
+    def _check_stop(self):
+        if self.stop is not None and self.stop.is_set():
+            raise NightInterrupted("stopped")
+
+    def spin_until(self, predicate, timeout, what, republish=True):
+        deadline = time.monotonic() + timeout
+        last = 0.0
+        while True:
+            self._check_stop()
+            if predicate():
+                return True
+            now = time.monotonic()
+            if now > deadline:
+                raise FPSError(f"night driver: timed out after {timeout:g} s waiting for {what}")
+            if republish and now - last > 0.05 and self.now_ns > 0:  # /clock is best effort: repeat it
+                self.clock_pub.publish(Clock(clock=ns_to_stamp(self.now_ns)))
+                last = now
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def set_clock(self, t_ns):
+        self.now_ns = int(t_ns)
+        self.clock_pub.publish(Clock(clock=ns_to_stamp(self.now_ns)))
+
+    def set_design(self, path):
+        if not self.params.wait_for_services(timeout_sec=self.timeout):
+            raise FPSError("night driver: the design node's parameter service is not available")
+        fut = self.params.set_parameters([Parameter("design_file", value=str(path))])
+        self.spin_until(fut.done, self.timeout, "the design node to take the new design")
+        res = fut.result().results[0]
+        if not res.successful:
+            raise FPSError(f"night driver: design node refused {path!r}: {res.reason}")
+
+    def complete(self, t, field_id, grace_s=1.0):
+        """True when update ``t`` is complete: status of ``field_id`` and guider scale at ``t``
+        (and the commands, unless they are ``grace_s`` late: a colliding configuration is never commanded)."""
+        if self.status_field.get(t) != field_id or t not in self.seen[GUIDER_SCALE.name]:
+            return False
+        if t in self.seen[ROBOT_COMMANDS.name]:
+            return True
+        self._grace = getattr(self, "_grace", {})
+        first = self._grace.setdefault(t, time.monotonic())
+        return time.monotonic() - first > grace_s
+
+    # ------------------------------------------------------------------ the night
+    def wait_ready(self):
+        n = self.node
+        self.spin_until(lambda: n.count_subscribers(CLOCK_TOPIC.name) >= N_SIM_NODES
+                        and n.count_publishers(ROBOT_STATUS.name) >= 1 and n.count_publishers(GUIDER_SCALE.name) >= 1
+                        and n.count_publishers(WOK_TARGETS.name) >= 1 and n.count_publishers(BORESIGHT.name) >= 1
+                        and n.count_subscribers(BORESIGHT.name) >= 4 and self.design_field is not None
+                        and self.params.services_are_ready(),
+                        max(self.timeout, 60.0), "every node of the suite to come up", republish=False)
+
+    def run(self, progress=None):
+        """Run every slot; ``progress(slot, wall_s)`` is called after each one (skipped ones too)."""
+        self.wait_ready()
+        observed = [s for s in self.slots if not s.skipped]
+        if not observed:
+            for s in self.slots:
+                progress and progress(s, 0.0)
+            return self.summary
+        if self.speed is None:
+            self._run_lockstep(progress)
+        else:
+            self._run_paced(progress)
+        return self.summary
+
+    def _warmup(self, slot):
+        p = self.plan.period_ns
+        t = self.plan.align(slot.start_ns - int(WARMUP_S * 1e9))
+        for attempt in range(5):
+            self.set_clock(t)
+            try:
+                self.spin_until(lambda: self.complete(t, slot.field.field_id), 10.0, "the first update")
+                return
+            except FPSError:
+                if attempt == 4:
+                    raise
+                t += p
+
+    def _run_lockstep(self, progress):
+        p = self.plan.period_ns
+        first = True
+        for s in self.slots:
+            w0 = time.monotonic()
+            if s.skipped:
+                progress and progress(s, 0.0)
+                continue
+            fid = s.field.field_id
+            if first:
+                if self.design_field != fid:
+                    self.set_design(s.design_file)
+                self._warmup(s)
+                first = False
+            else:
+                t = self.now_ns + 1_000_000  # 1 ms after the last tick: the slew update, before any timer tick
+                self.set_clock(t)
+                self.set_design(s.design_file)
+                self.spin_until(lambda: self.status_field.get(t) == fid and t in self.seen[GUIDER_SCALE.name],
+                                self.timeout, f"field {s.field.name} to reach the robots")
+            for t in range(s.start_ns, s.end_ns, p):
+                self.set_clock(t)
+                self.spin_until(lambda: self.complete(t, fid), self.timeout,
+                                f"the update at {hhmm(t)} of field {s.field.name}")
+            progress and progress(s, time.monotonic() - w0)
+
+    def _run_paced(self, progress):
+        observed = [s for s in self.slots if not s.skipped]
+        sim = self.plan.align(observed[0].start_ns - int(WARMUP_S * 1e9))
+        if self.design_field != observed[0].field.field_id:
+            self.set_design(observed[0].design_file)
+        self.set_clock(sim)
+        wall, sim0 = time.monotonic(), sim
+        for s in self.slots:
+            w0 = time.monotonic()
+            if s.skipped:
+                progress and progress(s, 0.0)
+                continue
+            if s is not observed[0]:
+                self.set_design(s.design_file)
+            while self.now_ns < s.end_ns:
+                self._check_stop()
+                self.set_clock(max(self.now_ns, sim0 + int(self.speed * (time.monotonic() - wall) * 1e9)))
+                self.executor.spin_once(timeout_sec=0.005)
+            progress and progress(s, time.monotonic() - w0)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)

@@ -1,0 +1,168 @@
+"""Night summary from the suite's messages: per field targets placed, unreachable, outside the
+field model, lost to collisions; guider scale error against the truth over time; fibre placement
+error caused by the scale error. Streaming: feed it ``(topic, log_time_ns, publish_time_ns, msg)``
+tuples -- exactly what :meth:`fps_coords.log.reader.LogReader.messages` yields, or what the
+night driver receives on the topics -- then call :meth:`NightSummary.finish`.
+
+Only small per-update values are kept (no message is stored), except the commanded angles when
+``keep_commands`` is set (short nights, for the reproducibility test).
+"""
+
+import numpy as np
+
+from fps_msgs_py.flags import RobotFlags, WokTargetFlags
+from fps_msgs_py.stamps import stamp_to_ns
+from fps_msgs_py.topics import BORESIGHT, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS, WOK_TARGETS
+
+TOPICS = (BORESIGHT.name, WOK_TARGETS.name, ROBOT_STATUS.name, ROBOT_COMMANDS.name, GUIDER_SCALE.name)
+CONVERGED_PPM = 5.0
+
+
+class NightSummary:
+    def __init__(self, keep_commands=False):
+        self.keep_commands = keep_commands
+        self.wok = {}  # stamp -> (field_id, n_targets, n_outside, max radius of good targets, mm)
+        self.status = {}  # stamp -> (field_id, placed, unreachable, lost)
+        self.scale = {}  # stamp -> (field_id, applied_scale, accepted, fitted scale)
+        self.commands = {}  # stamp -> (ids, alpha deg, beta deg)
+        self.n_commands = 0
+
+    def add(self, topic, log_time_ns, publish_time_ns, msg):
+        if topic == WOK_TARGETS.name:
+            rows = WOK_TARGETS.from_msg(msg)
+            good = (rows["flags"] == 0)
+            r = np.hypot(rows["x_wok"][good], rows["y_wok"][good])
+            # setdefault: the first message of a stamp is the update; the field node re-projects a new
+            # design's targets at the old boresight's stamp (its field id is the old one) -- not an update
+            self.wok.setdefault(stamp_to_ns(msg.header.stamp), (
+                int(rows["field_id"][0]) if len(rows) else -1, len(rows),
+                int(np.count_nonzero(rows["flags"] & int(WokTargetFlags.OUTSIDE_FIELD_MODEL))),
+                float(r.max()) if len(r) else 0.0))
+        elif topic == ROBOT_STATUS.name:
+            rows = ROBOT_STATUS.from_msg(msg)
+            f = rows["flags"]
+            self.status.setdefault(stamp_to_ns(msg.header.stamp), (
+                int(rows["field_id"][0]) if len(rows) else -1,
+                int(np.count_nonzero((f == 0) & (rows["catalog_id"] >= 0))),
+                int(np.count_nonzero(f & int(RobotFlags.UNREACHABLE))),
+                int(np.count_nonzero(f & int(RobotFlags.COLLISION_FALLBACK)))))
+        elif topic == GUIDER_SCALE.name:
+            row = GUIDER_SCALE.from_msg(msg)[0]
+            self.scale[stamp_to_ns(msg.header.stamp)] = (int(row["field_id"]), float(row["applied_scale"]),
+                                                         int(row["accepted"]), float(row["scale"]))
+        elif topic == ROBOT_COMMANDS.name:
+            self.n_commands += 1
+            if self.keep_commands:
+                from fps_msgs_py.joints import joint_state_to_angles
+
+                ids, a, b = joint_state_to_angles(msg)
+                self.commands.setdefault(stamp_to_ns(msg.header.stamp), (np.asarray(ids), np.asarray(a), np.asarray(b)))
+
+    def feed(self, messages):
+        for m in messages:
+            self.add(*m)
+        return self
+
+    def finish(self, slots, truth):
+        """Per-field and whole-night figures (a dict) for the observed ``slots`` and the ``truth``
+        (a :class:`fps_coords.sim.truth.TruthModel`)."""
+        fields, err_t, err_ppm = [], [], []
+        sc_t = np.array(sorted(self.scale), dtype=np.int64)
+        sc_v = np.array([self.scale[t][1] for t in sc_t]) if len(sc_t) else np.zeros(0)
+        for s in slots:
+            if s.skipped:
+                fields.append(dict(name=s.field.name, field_id=s.field.field_id, skipped=True, reason=s.reason))
+                continue
+            fid = s.field.field_id
+            inwin = lambda d: sorted(t for t, v in d.items() if s.start_ns <= t <= s.end_ns and v[0] == fid)  # noqa
+            st = inwin(self.status)
+            wk = inwin(self.wok)
+            sc = inwin(self.scale)
+            placed = [self.status[t][1] for t in st]
+            # placement error: the scale used for the wok at t is the guider's last applied before t
+            place_um = []
+            for t in wk:
+                k = np.searchsorted(sc_t, t) - 1
+                used = sc_v[k] if k >= 0 else truth.base
+                place_um.append(abs(used / float(truth.scale(t)) - 1.0) * self.wok[t][3] * 1e3)
+            e = [(self.scale[t][1] / float(truth.scale(t)) - 1.0) * 1e6 for t in sc]
+            err_t += sc
+            err_ppm += e
+            fields.append(dict(
+                name=s.field.name, field_id=fid, skipped=False, start_ns=s.start_ns, end_ns=s.end_ns,
+                n_exposures=s.n_exposures, note=s.note, updates=len(st),
+                targets=self.wok[wk[-1]][1] if wk else 0,
+                placed_min=min(placed) if placed else 0, placed_last=placed[-1] if placed else 0,
+                unreachable_max=max((self.status[t][2] for t in st), default=0),
+                lost_max=max((self.status[t][3] for t in st), default=0),
+                outside_max=max((self.wok[t][2] for t in wk), default=0),
+                max_radius_mm=max((self.wok[t][3] for t in wk), default=0.0),
+                scale_err_ppm_last=e[-1] if e else float("nan"),
+                scale_err_ppm_max_after=float(np.max(np.abs(e[min(len(e), 10):]))) if len(e) > 10 else float("nan"),
+                placement_um_max=max(place_um, default=float("nan")),
+                placement_um_rms=float(np.sqrt(np.mean(np.square(place_um)))) if place_um else float("nan")))
+        err = np.array(err_ppm)
+        conv = converged_after(err)
+        return dict(fields=fields, observed=sum(not f["skipped"] for f in fields),
+                    skipped=sum(f["skipped"] for f in fields), updates=len(self.status),
+                    guider_iterations=len(err), scale_error_t_ns=np.array(err_t, np.int64), scale_error_ppm=err,
+                    converged_after=conv,
+                    max_error_after_convergence_ppm=float(np.max(np.abs(err[conv:]))) if conv is not None else float("nan"),
+                    placement_um_max=max((f.get("placement_um_max", 0.0) for f in fields
+                                          if not f["skipped"] and np.isfinite(f["placement_um_max"])), default=0.0))
+
+
+def converged_after(err_ppm, limit=CONVERGED_PPM):
+    """Index of the first guider iteration from which |error| stays below ``limit`` ppm (None: never)."""
+    bad = np.flatnonzero(~(np.abs(np.asarray(err_ppm)) < limit))
+    if len(err_ppm) == 0:
+        return None
+    if not len(bad):
+        return 0
+    return int(bad[-1] + 1) if bad[-1] + 1 < len(err_ppm) else None
+
+
+def scale_error_table(summary, hours=1.0):
+    """Rows (hour since the first iteration, n, median |err| ppm, max |err| ppm) per ``hours`` bin."""
+    t, e = summary["scale_error_t_ns"], summary["scale_error_ppm"]
+    if not len(t):
+        return []
+    h = (t - t[0]) / 3.6e12
+    out = []
+    for b in range(int(h.max() // hours) + 1):
+        m = (h >= b * hours) & (h < (b + 1) * hours)
+        if m.any():
+            out.append((b * hours, int(m.sum()), float(np.median(np.abs(e[m]))), float(np.max(np.abs(e[m])))))
+    return out
+
+
+def format_summary(summary, plan, wall_s=None):
+    """The end-of-night report, as lines."""
+    from .plan import hhmm
+
+    lines = [f"night {plan.name} at {plan.site.name}: {summary['observed']} fields observed, "
+             f"{summary['skipped']} skipped, {summary['updates']} pipeline updates, "
+             f"{summary['guider_iterations']} guider iterations"]
+    lines.append(f"{'field':>8} {'id':>6} {'window UTC':>13} {'exp':>4} {'upd':>6} {'targets':>7} {'placed':>6} "
+                 f"{'unreach':>7} {'outside':>7} {'lost':>5} {'err ppm':>8} {'place um':>9}")
+    for f in summary["fields"]:
+        if f["skipped"]:
+            lines.append(f"{f['name']:>8} {f['field_id']:>6} skipped: {f['reason']}")
+            continue
+        lines.append(f"{f['name']:>8} {f['field_id']:>6} {hhmm(f['start_ns'])}-{hhmm(f['end_ns'])} "
+                     f"{f['n_exposures']:>4} {f['updates']:>6} {f['targets']:>7} {f['placed_min']:>6} "
+                     f"{f['unreachable_max']:>7} {f['outside_max']:>7} {f['lost_max']:>5} "
+                     f"{f['scale_err_ppm_last']:>8.2f} {f['placement_um_max']:>9.3f}"
+                     + (f"  ({f['note']})" if f["note"] else ""))
+    conv = summary["converged_after"]
+    lines.append(f"guider: |applied - truth| < {CONVERGED_PPM:g} ppm from iteration {conv} on"
+                 f" (max {summary['max_error_after_convergence_ppm']:.2f} ppm after)" if conv is not None
+                 else f"guider: never stayed within {CONVERGED_PPM:g} ppm")
+    for h, n, med, mx in scale_error_table(summary):
+        lines.append(f"  hour {h:4.1f}: {n:6d} iterations, median |err| {med:7.2f} ppm, max {mx:8.2f} ppm")
+    lines.append(f"fibre placement error from the scale error (|scale used / truth - 1| x max target radius): "
+                 f"max {summary['placement_um_max']:.3f} um (per-field max and RMS above)")
+    if wall_s is not None:
+        span = sum(f["end_ns"] - f["start_ns"] for f in summary["fields"] if not f["skipped"]) / 1e9
+        lines.append(f"wall time {wall_s:.1f} s for {span / 3600:.2f} h observed: speed-up {span / max(wall_s, 1e-9):.0f}x")
+    return lines
