@@ -342,26 +342,47 @@ class GuiderModel:
 
 class CameraModel:
     """Simulated guide cameras: the true sky with a true scale, rotation (deg) and offset (mm)
-    applied in the wok, then wok -> guide pixels with seeded Gaussian centroid noise (pix)."""
+    applied in the wok, then wok -> guide pixels with seeded Gaussian centroid noise (pix).
+
+    ``scale_table`` (optional) = (times s since the Unix epoch, scales): a time-dependent true
+    scale, interpolated linearly (held at the ends) by :meth:`scale_at`; without it the true
+    scale is the constant ``true_scale``."""
 
     def __init__(self, instrument, *, true_scale=None, rotation=0.0, offset_x=0.0, offset_y=0.0, noise_pix=0.05,
-                 seed=0):
+                 seed=0, scale_table=None):
         self.inst = instrument if isinstance(instrument, Instrument) else Instrument(instrument)
         self.true_scale = self.inst.site.scale if true_scale is None else float(true_scale)
         self.rotation, self.offset = float(rotation), (float(offset_x), float(offset_y))
         self.noise_pix = float(noise_pix)
+        self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
+        self.scale_table = None
+        if scale_table is not None and len(scale_table[0]):
+            ts, sc = (np.asarray(v, float) for v in scale_table)
+            if ts.shape != sc.shape or np.any(np.diff(ts) <= 0):
+                raise InputError("camera scale_table: times must increase and match the scales one to one")
+            self.scale_table = (ts, sc)
 
-    def centroids(self, observation_true, stars):
-        """``observation_true`` must carry the true scale. Returns dict of GUIDER_CENTROIDS columns (on-chip only)."""
+    def scale_at(self, time_ns):
+        """The true scale at ``time_ns`` (Unix ns)."""
+        if self.scale_table is None:
+            return self.true_scale
+        return float(np.interp(time_ns * 1e-9, *self.scale_table))
+
+    def centroids(self, observation_true, stars, time_ns=None):
+        """``observation_true`` must carry the true scale. Returns dict of GUIDER_CENTROIDS columns (on-chip only).
+
+        With ``time_ns`` the noise comes from a generator seeded by (seed, time_ns): the same
+        exposure time always gets the same noise, whatever was simulated before it."""
         gfa = np.asarray(stars["gfa_id"], np.int64)
         x, y, ok = self.inst.convert(stars["ra"], stars["dec"], from_frame="icrs", to_frame="wok",
                                      observation=observation_true, wavelength="gfa", pmra=stars["pmra"], pmdec=stars["pmdec"],
                                      parallax=stars["parallax"], epoch=stars["epoch"])
         xy = similarity_transform(np.column_stack([np.ravel(x), np.ravel(y)]), 1.0, self.rotation, self.offset)
         px, py, on = self.inst.convert(xy[:, 0], xy[:, 1], from_frame="wok", to_frame="guide", gfa=gfa)
-        px = np.asarray(px, float) + self.rng.normal(0.0, self.noise_pix, len(gfa))
-        py = np.asarray(py, float) + self.rng.normal(0.0, self.noise_pix, len(gfa))
+        rng = self.rng if time_ns is None else np.random.default_rng([self.seed, int(time_ns)])
+        px = np.asarray(px, float) + rng.normal(0.0, self.noise_pix, len(gfa))
+        py = np.asarray(py, float) + rng.normal(0.0, self.noise_pix, len(gfa))
         keep = np.asarray(ok, bool) & np.asarray(on, bool)
         mag = np.asarray(stars["magnitude"], float)
         flux = 10.0 ** (-0.4 * (mag - 25.0))
