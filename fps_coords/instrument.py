@@ -27,9 +27,9 @@ from . import positioner as _pos
 from . import sky as _sky
 from . import tangent as _tan
 from . import wok as _wok
-from ._arrays import broadcast, quiet, scalar
+from ._arrays import as_float, broadcast, quiet, scalar
 from .calibration import fiber_name, load_metrology
-from .errors import ConfigurationError
+from .errors import ConfigurationError, InputError
 from .sites import get_site
 from .times import utc_jd
 from .wavelength import WAVELENGTHS, wavelength_name
@@ -139,6 +139,8 @@ class Instrument:
         for name, fr in (("from_frame", from_frame), ("to_frame", to_frame)):
             if fr not in FRAMES:
                 raise ConfigurationError(f"{name} {fr!r} is not one of {FRAMES}")
+        if inverse not in ("exact", "polynomial"):
+            raise ConfigurationError(f"inverse must be 'exact' or 'polynomial', got {inverse!r}")
         a, b = broadcast(a=a, b=b)
         shape = a.shape
         if robot is not None and gfa is not None:
@@ -174,26 +176,35 @@ class Instrument:
         return a, b, ok
 
 
+def _per_point(name, value, shape):
+    """``value`` broadcast to the points' ``shape``, or an InputError naming ``name``."""
+    try:
+        return np.broadcast_to(value, shape)
+    except ValueError:
+        raise InputError(f"{name} of shape {np.shape(value)} does not broadcast to the points' shape {shape}") from None
+
+
 class _Context:
     """Per-call, per-point context of Instrument.convert (robots, fibres, wavelengths)."""
 
     def __init__(self, inst, shape, obs, robot, gfa, fiber, wavelength, nearest, inverse, motion, bin_x, bin_y):
         self.inst, self.shape, self.obs = inst, shape, obs
-        self.nearest, self.inverse, self.motion = nearest, inverse, motion
+        self.nearest, self.inverse = nearest, inverse
+        self.motion = {k: _per_point(k, as_float(k, v), shape) for k, v in motion.items()}
         self.bins = dict(bin_x=bin_x, bin_y=bin_y)
-        self.robot = None if robot is None else np.broadcast_to(inst.robots.index(robot), shape)
-        self.gfa = None if gfa is None else np.broadcast_to(inst.gfas.index(gfa), shape)
+        self.robot = None if robot is None else _per_point("robot", inst.robots.index(robot), shape)
+        self.gfa = None if gfa is None else _per_point("gfa", inst.gfas.index(gfa), shape)
         if isinstance(fiber, str):
             self.fiber = fiber_name(fiber)
         else:
-            self.fiber = np.broadcast_to(np.array([fiber_name(f) for f in np.ravel(fiber)]).reshape(np.shape(fiber)),
-                                         shape)
+            self.fiber = _per_point(
+                "fiber", np.array([fiber_name(f) for f in np.ravel(fiber)]).reshape(np.shape(fiber)), shape)
         if wavelength is not None:
             if isinstance(wavelength, str) or np.ndim(wavelength) == 0:
                 self.wave = wavelength_name(wavelength, nearest=nearest)
             else:
                 names = [wavelength_name(w, nearest=nearest) for w in np.ravel(wavelength)]
-                self.wave = np.broadcast_to(np.array(names).reshape(np.shape(wavelength)), shape)
+                self.wave = _per_point("wavelength", np.array(names).reshape(np.shape(wavelength)), shape)
         elif gfa is not None:
             self.wave = "gfa"
         elif isinstance(self.fiber, str):
@@ -241,7 +252,7 @@ class _Context:
         obs, inst = self.obs, self.inst
         if {src, dst} == {"icrs", "observed"}:
             fn = _sky.icrs_to_observed if src == "icrs" else _sky.observed_to_icrs
-            motion = {k: np.broadcast_to(np.asarray(v, float), self.shape) for k, v in self.motion.items()}
+            motion = self.motion
             wl = self.wave if isinstance(self.wave, str) else np.vectorize(WAVELENGTHS.get)(self.wave)
             return fn(a, b, wavelength=wl, **obs.sky_kwargs(), **motion)
         if {src, dst} == {"observed", "field"}:

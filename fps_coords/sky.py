@@ -91,7 +91,7 @@ class AstrometryContext:
         else:
             try:
                 self.xp, self.yp = (scalar("polar_motion", v) for v in polar_motion)
-            except TypeError:
+            except (TypeError, ValueError):
                 raise InputError(f"polar_motion must be (xp, yp) in arcsec, got {polar_motion!r}") from None
         try:
             self.astrom, self.eo = _apco13(

@@ -17,17 +17,18 @@ import numpy as np
 from ._arrays import broadcast, finite, quiet, squeeze0, vec2
 
 
-def _frame(origin, x_hat, y_hat, offset):
+def _frame(x, y, origin, x_hat, y_hat, offset):
+    """The points (x, y) and the frame's components, broadcast together (InputError naming the shapes)."""
     o, xh, yh, off = (vec2(n, v) for n, v in
                       (("origin", origin), ("x_hat", x_hat), ("y_hat", y_hat), ("offset", offset)))
-    return o[..., 0], o[..., 1], xh[..., 0], xh[..., 1], yh[..., 0], yh[..., 1], off[..., 0], off[..., 1]
+    return broadcast(x=x, y=y, origin_x=o[..., 0], origin_y=o[..., 1], x_hat_x=xh[..., 0], x_hat_y=xh[..., 1],
+                     y_hat_x=yh[..., 0], y_hat_y=yh[..., 1], offset_x=off[..., 0], offset_y=off[..., 1])
 
 
 @quiet
 def wok_to_tangent(x, y, *, origin, x_hat, y_hat, offset=(0.0, 0.0)):
     """Wok (x, y mm) -> tangent (x, y mm, ok): rotate (x - x_b) onto (x_hat, y_hat), minus offset."""
-    ox, oy, xx, xy, yx, yy, dx, dy = _frame(origin, x_hat, y_hat, offset)
-    x, y = broadcast(x=x, y=y)
+    x, y, ox, oy, xx, xy, yx, yy, dx, dy = _frame(x, y, origin, x_hat, y_hat, offset)
     ux, uy = x - ox, y - oy
     xt = xx * ux + xy * uy - dx
     yt = yx * ux + yy * uy - dy
@@ -42,8 +43,7 @@ def tangent_to_wok(x, y, *, origin, x_hat, y_hat, offset=(0.0, 0.0)):
     Uses the inverse of the [x_hat; y_hat] matrix, so measured axes that are not exactly
     orthonormal still round-trip exactly.
     """
-    ox, oy, xx, xy, yx, yy, dx, dy = _frame(origin, x_hat, y_hat, offset)
-    x, y = broadcast(x=x, y=y)
+    x, y, ox, oy, xx, xy, yx, yy, dx, dy = _frame(x, y, origin, x_hat, y_hat, offset)
     a, b = x + dx, y + dy
     det = xx * yy - xy * yx
     xw = (yy * a - xy * b) / det + ox

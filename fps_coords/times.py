@@ -23,7 +23,13 @@ def utc_jd(time):
     UTC, e.g. 2461388.625). Raises InputError naming the bad value.
     """
     if isinstance(time, (tuple, list)) and len(time) == 2:
-        return float(time[0]), float(time[1])
+        try:
+            d1, d2 = float(time[0]), float(time[1])
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"time {time!r} is not a two-part Julian Date") from exc
+        if not (np.isfinite(d1) and np.isfinite(d2) and 0.0 < d1 + d2 < 1e7):
+            raise InputError(f"time {time!r} is not a plausible two-part Julian Date")
+        return d1, d2
     if isinstance(time, str):
         text = time.strip()
         if text.endswith("Z"):

@@ -23,7 +23,10 @@ D2R = np.pi / 180.0
 
 
 def _check_scale(scale):
-    s = np.asarray(scale, dtype=float)
+    try:
+        s = np.asarray(scale, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"scale must be a number, got {scale!r}") from None
     if np.any(~np.isfinite(s)) or np.any(s <= 0):
         raise InputError(f"scale must be finite and > 0, got {scale!r}")
     return s
