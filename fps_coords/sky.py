@@ -34,6 +34,17 @@ D2R = np.pi / 180.0
 R2D = 180.0 / np.pi
 MAS2RAD = D2R / 3.6e6
 
+#: Space motion beyond any star's (Barnard's star: 10.4 arcsec/yr, Proxima: 768 mas) by orders of
+#: magnitude is flagged, not applied: motions of degrees per year wrap, and their inverse is not unique.
+MAX_PROPER_MOTION = 1e6  # mas/yr
+MAX_PARALLAX = 1e6  # mas
+MAX_RADIAL_VELOCITY = 3e5  # km/s
+
+
+def _plausible_motion(pmra, pmdec, parallax, rv):
+    return ((np.abs(pmra) <= MAX_PROPER_MOTION) & (np.abs(pmdec) <= MAX_PROPER_MOTION)
+            & (np.abs(parallax) <= MAX_PARALLAX) & (np.abs(rv) <= MAX_RADIAL_VELOCITY))
+
 #: The boresight is always computed at the guide-camera wavelength (um), whatever the fibre.
 BORESIGHT_WAVELENGTH = WAVELENGTHS["gfa"]
 
@@ -120,6 +131,7 @@ class AstrometryContext:
         ra, dec, pmra, pmdec, parallax, rv, epoch = broadcast(
             ra=ra, dec=dec, pmra=pmra, pmdec=pmdec, parallax=parallax, radial_velocity=radial_velocity, epoch=epoch)
         ok = finite(ra, dec, pmra, pmdec, parallax, rv, epoch) & (np.abs(dec) <= 90.0)
+        ok &= _plausible_motion(pmra, pmdec, parallax, rv)
         rc = np.where(ok, ra * D2R, 0.0)
         dc = np.where(ok, dec * D2R, 0.0)
         moving = np.any((pmra != 0) | (pmdec != 0) | (parallax != 0) | (rv != 0))
@@ -161,6 +173,7 @@ class AstrometryContext:
         alt, az, pmra, pmdec, parallax, rv, epoch = broadcast(
             alt=alt, az=az, pmra=pmra, pmdec=pmdec, parallax=parallax, radial_velocity=radial_velocity, epoch=epoch)
         ok = finite(alt, az, pmra, pmdec, parallax, rv, epoch) & (np.abs(alt) <= 90.0)
+        ok &= _plausible_motion(pmra, pmdec, parallax, rv)
         zen = np.where(ok, (90.0 - alt) * D2R, 0.0)
         azr = np.where(ok, az * D2R, 0.0)
         ri, di = erfa.atoiq("A", azr, zen, self.astrom)
@@ -180,6 +193,11 @@ class AstrometryContext:
                 rp, dp = erfa.c2s(p)
                 rc = rc + np.angle(np.exp(1j * (r0 - rp)))
                 dc = dc + (d0 - dp)
+            # Implausibly large motions (degrees per year) do not converge: flag, never a wrong place.
+            pr = np.where(ok, pmra * MAS2RAD / np.cos(dc), 0.0)
+            p = erfa.pmpx(rc, dc, pr, pd, px, rvv, pmt, pob)
+            miss = np.linalg.norm(p / np.linalg.norm(p, axis=-1, keepdims=True) - erfa.s2c(r0, d0), axis=-1)
+            ok = ok & (miss < 1e-10)
         ra = np.where(ok, wrap360(rc * R2D), np.nan)
         dec = np.where(ok, dc * R2D, np.nan)
         return squeeze0(ra, dec, ok & (alt > 0.0))
