@@ -46,7 +46,7 @@ def observed_to_field(alt, az, *, boresight_alt, boresight_az, parallactic_angle
     """Observed (alt, az deg) -> field (phi, theta deg, ok); Eq. 8-12.
 
     ``boresight_alt``, ``boresight_az``, ``parallactic_angle`` (deg) broadcast against the
-    targets (usually scalars). ``ok`` is False for non-finite input.
+    targets (usually scalars). ``ok`` is False for non-finite input and for alt outside [-90, 90].
     """
     alt, az = broadcast(alt=alt, az=az)
     m = boresight_matrix(boresight_alt, boresight_az, parallactic_angle)
@@ -58,13 +58,16 @@ def observed_to_field(alt, az, *, boresight_alt, boresight_az, parallactic_angle
     # precision near the boresight (1e-8 deg at phi ~ 0).
     phi = np.arctan2(np.hypot(vp[..., 0], vp[..., 1]), vp[..., 2]) * R2D
     theta = wrap360(np.arctan2(vp[..., 1], vp[..., 0]) * R2D)
-    ok = finite(phi, theta)
+    ok = finite(phi, theta) & (np.abs(alt) <= 90.0)
     return squeeze0(phi, theta, ok)
 
 
 @quiet
 def field_to_observed(phi, theta, *, boresight_alt, boresight_az, parallactic_angle):
-    """Field (phi, theta deg) -> observed (alt, az deg, ok); the inverse of Eq. 8-12 (M_B transposed)."""
+    """Field (phi, theta deg) -> observed (alt, az deg, ok); the inverse of Eq. 8-12 (M_B transposed).
+
+    ``ok`` is False for non-finite input and for phi outside [0, 180].
+    """
     phi, theta = broadcast(phi=phi, theta=theta)
     m = boresight_matrix(boresight_alt, boresight_az, parallactic_angle)
     p, t = phi * D2R, theta * D2R
@@ -72,5 +75,5 @@ def field_to_observed(phi, theta, *, boresight_alt, boresight_az, parallactic_an
     v = _apply(np.swapaxes(m, -1, -2), vp)
     alt = np.arctan2(v[..., 2], np.hypot(v[..., 0], v[..., 1])) * R2D
     az = wrap360(-np.arctan2(v[..., 1], v[..., 0]) * R2D)
-    ok = finite(alt, az)
+    ok = finite(alt, az) & (phi >= 0.0) & (phi <= 180.0)
     return squeeze0(alt, az, ok)
