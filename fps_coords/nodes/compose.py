@@ -20,7 +20,7 @@ from fps_msgs_py import configure_ros_environment
 from . import NODE_NAMES
 
 NODE_CLASSES = dict(design="DesignNode", pointing="PointingNode", field="FieldNode", robot="RobotNode",
-                    guider="GuiderNode", camera="CameraNode")
+                    guider="GuiderNode", camera="CameraNode", markers="MarkersNode")
 
 
 def default_params_dir():

@@ -7,7 +7,8 @@ night's log (tens of thousands of robot tables) reads in seconds.
 
 * :func:`wok_rows` -> the rows for one wok picture at a time or of a field;
 * :func:`read_night` -> a :class:`NightData`: boresight, guider scale, robot-status counts per
-  update (decimated to one every ``status_every_s``), per-field target radii, truth.
+  update (decimated to one every ``status_every_s``), per-field target radii, truth, and the
+  rows of each field's first robot status (``snapshots``, for its wok picture) in the same pass.
 
 A log without a topic a picture needs raises :class:`MissingTopics` naming what is missing and
 what the log has (the CLI exits 2).
@@ -159,10 +160,14 @@ def wok_rows(path, *, time_ns=None, field_id=None):
 
 def scene_from_log(path, *, time_ns=None, field_id=None, instrument=None):
     """A :class:`~fps_coords.plot.scene.WokScene` from a log (see :func:`wok_rows`)."""
+    return scene_from_wok_rows(wok_rows(path, time_ns=time_ns, field_id=field_id), path, instrument)
+
+
+def scene_from_wok_rows(r, path="", instrument=None):
+    """A :class:`~fps_coords.plot.scene.WokScene` from :class:`WokRows`."""
     from ..instrument import Instrument
     from .scene import scene_from_rows
 
-    r = wok_rows(path, time_ns=time_ns, field_id=field_id)
     inst = instrument if instrument is not None else Instrument(r.site)
     design_id, pa = -1, float("nan")
     if r.design is not None:
@@ -201,6 +206,7 @@ class NightData:
     topics: dict = field(default_factory=dict)
     metadata: dict = field(default_factory=dict)
     path: str = ""
+    snapshots: dict = field(default_factory=dict)  # {field_id: WokRows} at the field's first robot status
 
     @property
     def start_ns(self):
@@ -276,7 +282,7 @@ def _truth_from_topic(reader, counts):
     return None
 
 
-def read_night(path, *, status_every_s=30.0):
+def read_night(path, *, status_every_s=30.0, snapshots=True):
     """A :class:`NightData` of the log at ``path``. Needs BORESIGHT and GUIDER_SCALE (robot status
     and wok targets are optional: without them the reachable counts / placement error are empty).
     Robot status is decoded at most once per ``status_every_s`` of stamp time, plus the first of
@@ -285,6 +291,7 @@ def read_night(path, *, status_every_s=30.0):
 
     with open_log(path) as reader:
         counts = _require(reader, [BORESIGHT, GUIDER_SCALE], "a night plot")
+        snapshots_wanted = snapshots
         site = site_of(reader)
         b = {k: [] for k in ("time_ns", "field_id", "alt", "az", "parallactic_angle")}
         sc = {k: [] for k in ("time_ns", "field_id", "scale", "applied_scale", "accepted", "rms", "n_stars")}
@@ -296,8 +303,13 @@ def read_night(path, *, status_every_s=30.0):
 
         from rclpy.serialization import deserialize_message
 
-        for m in reader.messages(topics=[BORESIGHT, GUIDER_SCALE, ROBOT_STATUS, WOK_TARGETS], raw=True):
+        snapshots = {}
+        latest = {}  # raw (stamp, bytes) of the context topics, for the snapshots
+        for m in reader.messages(topics=[BORESIGHT, GUIDER_SCALE, ROBOT_STATUS, WOK_TARGETS, DESIGN_FIELD,
+                                         GUIDER_EXPECTED, GUIDER_CENTROIDS], raw=True):
             t = _stamp(m.message, m.log_time_ns)
+            if m.topic in (WOK_TARGETS, BORESIGHT, DESIGN_FIELD, GUIDER_EXPECTED, GUIDER_CENTROIDS):
+                latest[m.topic] = (t, m.message)
             if m.topic == BORESIGHT:
                 row = BT.from_msg(deserialize_message(m.message, BT.msg_type))[0]
                 b["time_ns"].append(t)
@@ -318,6 +330,14 @@ def read_night(path, *, status_every_s=30.0):
                 rows = _decode(reader, ROBOT_STATUS, m.message)
                 fid = int(rows["field_id"][0]) if len(rows) else -1
                 last_status[fid] = last_status[cur] = t
+                if snapshots_wanted and fid not in snapshots:
+                    dec = {k: _columns(_decode(reader, k, v[1])) for k, v in latest.items()}
+                    if WOK_TARGETS in dec and (not len(dec[WOK_TARGETS]["field_id"])
+                                               or int(dec[WOK_TARGETS]["field_id"][0]) != fid):
+                        del dec[WOK_TARGETS]
+                    snapshots[fid] = WokRows(site, _columns(rows), dec.get(WOK_TARGETS), dec.get(BORESIGHT),
+                                             dec.get(DESIGN_FIELD), dec.get(GUIDER_EXPECTED),
+                                             dec.get(GUIDER_CENTROIDS), t)
                 f = rows["flags"]
                 st["time_ns"].append(t)
                 st["field_id"].append(fid)
@@ -347,4 +367,4 @@ def read_night(path, *, status_every_s=30.0):
         d["time_ns"] = d["time_ns"].astype(np.int64)
     base = get_site(site).scale
     return NightData(site, base, b, sc, st, radius, truth[:2] if truth else None, truth[2] if truth else "",
-                     counts, meta, str(path))
+                     counts, meta, str(path), snapshots)

@@ -1,0 +1,131 @@
+"""One self-contained static HTML page for a night's log: no server, no network.
+
+Images are PNGs embedded as ``data:image/png;base64`` URIs, the style is inline, there is no
+script and no external reference, so the page opens from a mail attachment or a USB stick. It
+holds: the night's summary table (per field and overall), the night figure (all fields), and per
+field its wok at the field's first robot status and its own night figure.
+"""
+
+import base64
+import html
+import io
+
+import numpy as np
+
+from .wok import pyplot
+
+_STYLE = """body{font-family:sans-serif;margin:1.5em;color:#222}table{border-collapse:collapse;font-size:0.85em}
+th,td{border:1px solid #bbb;padding:3px 7px;text-align:right}th{background:#e8eef7}td.l,th.l{text-align:left}
+img{max-width:100%;height:auto;border:1px solid #ddd}h2{margin-top:1.6em;border-bottom:1px solid #ccc}
+.note{color:#666;font-size:0.85em}"""
+
+
+def png_data_uri(fig, dpi=80):
+    """A figure as a ``data:image/png;base64,...`` URI (the figure is closed)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    pyplot().close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _iso(ns):
+    from ..times import jd_to_iso, unix_ns_to_jd
+
+    return jd_to_iso(*unix_ns_to_jd(int(ns)), ndp=0) if ns is not None else ""
+
+
+def summary_rows(night):
+    """Per-field summary dicts (and a last one, field "all"), from a NightData."""
+    from .night import night_series
+
+    rows = []
+    for f in night.field_ids() + [None]:
+        s = night_series(night, f)
+        b = night.boresight
+        mb = np.ones(len(b["time_ns"]), bool) if f is None else b["field_id"] == f
+        st = night.status
+        mt = np.ones(len(st["time_ns"]), bool) if f is None else st["field_id"] == f
+        sc = night.scale
+        ms = np.ones(len(sc["time_ns"]), bool) if f is None else sc["field_id"] == f
+        t = b["time_ns"][mb]
+        app = s["scale_applied"][1]
+        pl = s["placement_rms"][1]
+        reach = st["reached"][mt]
+        rows.append(dict(
+            field="all" if f is None else str(f),
+            start=_iso(t.min()) if len(t) else "", end=_iso(t.max()) if len(t) else "",
+            hours=f"{(t.max() - t.min()) / 3.6e12:.2f}" if len(t) else "",
+            alt=f"{np.min(b['alt'][mb]):.1f} .. {np.max(b['alt'][mb]):.1f}" if len(t) else "",
+            fits=f"{int(np.sum(sc['accepted'][ms]))} / {int(ms.sum())}",
+            applied_ppm=f"{np.mean(app):.1f}" if len(app) else "",
+            placement_um=(f"{np.nanmedian(pl):.2f} / {np.nanmax(pl):.2f}" if len(pl) and np.isfinite(pl).any() else ""),
+            reachable=(f"{int(reach.min())} .. {int(reach.max())}" if len(reach) else ""),
+            unreachable=str(int(st["unreachable"][mt].max())) if len(reach) else "",
+            collision=str(int(st["collision"][mt].max())) if len(reach) else "",
+        ))
+    return rows
+
+
+_COLUMNS = (("field", "field"), ("start", "start (UTC)"), ("end", "end (UTC)"), ("hours", "hours"),
+            ("alt", "altitude (deg)"), ("fits", "accepted / guider fits"), ("applied_ppm", "mean applied scale (ppm)"),
+            ("placement_um", "placement error from scale, median / max RMS (um)"),
+            ("reachable", "robots on target"), ("unreachable", "unreachable (max)"),
+            ("collision", "lost to collision (max)"))
+
+
+def _table(rows):
+    head = "".join(f"<th class='l'>{html.escape(t)}</th>" if k == "field" else f"<th>{html.escape(t)}</th>"
+                   for k, t in _COLUMNS)
+    body = []
+    for r in rows:
+        cells = "".join(f"<td class='l'>{html.escape(r[k])}</td>" if k == "field" else f"<td>{html.escape(r[k])}</td>"
+                        for k, _ in _COLUMNS)
+        body.append(f"<tr>{cells}</tr>")
+    return f"<table id='summary'><tr>{head}</tr>{''.join(body)}</table>"
+
+
+def build_report(path, *, wok_per_field=True, dpi=80):
+    """The HTML text of the report of the log at ``path``."""
+    from .logdata import read_night, scene_from_wok_rows
+    from .night import draw_night
+    from .wok import draw_wok
+
+    night = read_night(path)
+    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>FPS night {html.escape(str(path))}"
+             f"</title><style>{_STYLE}</style></head><body>",
+             f"<h1>{html.escape(night.site)} night report</h1>",
+             f"<p class='note'>log {html.escape(str(path))}; topics: "
+             + html.escape(", ".join(f"{n} ({c})" for n, c in sorted(night.topics.items()) if c)) + "</p>",
+             "<h2>Summary</h2>", _table(summary_rows(night))]
+    if night.truth is None:
+        parts.append("<p class='note'>No truth in this log (no metadata record or topic named 'truth'): "
+                     "placement errors are against the guider's measured scale.</p>")
+    else:
+        parts.append(f"<p class='note'>Truth: {html.escape(night.truth_source)}.</p>")
+    parts += ["<h2>Night</h2>", f"<img id='night_all' alt='night' src='{png_data_uri(draw_night(night), dpi)}'>"]
+    instrument = None
+    if night.snapshots:
+        from ..instrument import Instrument
+
+        instrument = Instrument(night.site)
+    for f in night.field_ids():
+        parts.append(f"<h2 id='field_{f}'>Field {f}</h2>")
+        if wok_per_field and f in night.snapshots:
+            try:
+                scene = scene_from_wok_rows(night.snapshots[f], path, instrument)
+                parts.append(f"<img id='wok_{f}' alt='wok of field {f}' "
+                             f"src='{png_data_uri(draw_wok(scene, figsize=(12, 9.5)), dpi)}'>")
+            except Exception as exc:  # one bad field must not lose the whole report
+                parts.append(f"<p class='note'>wok of field {f} not drawn: {html.escape(str(exc))}</p>")
+        parts.append(f"<img id='night_{f}' alt='night of field {f}' "
+                     f"src='{png_data_uri(draw_night(night, f, figsize=(12, 9)), dpi)}'>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def write_report(path, out, **kwargs):
+    """Write the report of log ``path`` to ``out`` (HTML); returns ``out``."""
+    text = build_report(path, **kwargs)
+    with open(out, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    return out
