@@ -207,7 +207,10 @@ class AstrometryContext:
 
         q is ``erfa.hd2pa`` of the boresight's observed (refracted) hour angle and declination.
         """
-        place = self.to_observed(scalar("boresight ra", ra), scalar("boresight dec", dec))
+        dec = scalar("boresight dec", dec)
+        if not -90.0 <= dec <= 90.0:
+            raise InputError(f"boresight dec must be in [-90, 90], got {dec!r}")
+        place = self.to_observed(scalar("boresight ra", ra), dec)
         q = erfa.hd2pa(place.hour_angle * D2R, place.dec * D2R, self.site.latitude * D2R) * R2D
         return Boresight(float(place.alt), float(place.az), float(q), float(place.hour_angle), float(place.dec))
 
