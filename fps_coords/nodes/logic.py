@@ -13,6 +13,7 @@ import numpy as np
 
 from fps_msgs_py.flags import BoresightFlags, FiberType, RobotFlags, WokTargetFlags
 
+from .._arrays import quiet
 from ..errors import InputError
 from ..instrument import Instrument
 from ..sites import get_site
@@ -238,6 +239,7 @@ def match_by_catalog_id(expected, measured):
     return np.array(ie, np.int64), np.array(im, np.int64)
 
 
+@quiet
 def fit_similarity(src, dst):
     """Least-squares similarity ``dst = k R(theta) src + t`` of (N, 2) arrays.
 
@@ -318,7 +320,9 @@ class GuiderModel:
         gfa_id = np.asarray(gfa_id, np.int64)
         expected_pix = np.asarray(expected_pix, float).reshape(-1, 2)
         measured_pix = np.asarray(measured_pix, float).reshape(-1, 2)
-        good = np.isfinite(expected_pix).all(1) & np.isfinite(measured_pix).all(1)
+        # a centroid further than 1e5 pixels from a 2048-pixel chip is garbage, not a star (and would
+        # overflow the fit)
+        good = (np.abs(expected_pix) < 1e5).all(1) & (np.abs(measured_pix) < 1e5).all(1)
         n = int(good.sum())
         out = dict(scale=float("nan"), rotation=float("nan"), offset_x=float("nan"), offset_y=float("nan"),
                    rms=float("nan"), n_stars=n, accepted=0)
