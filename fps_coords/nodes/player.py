@@ -99,6 +99,11 @@ class Player:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p in self.pubs.values()):
             executor.spin_once(timeout_sec=0.05)
+        # The publisher side sees a subscriber before that subscriber has matched the publisher;
+        # give the other side's discovery a moment so the first messages are not lost.
+        settle = time.monotonic() + 0.5
+        while time.monotonic() < settle:
+            executor.spin_once(timeout_sec=0.05)
 
     def run(self, executor, stop=None):
         """Play to the end (or until ``stop`` is set), spinning ``executor`` meanwhile."""
