@@ -1,0 +1,71 @@
+"""fps-log compare: a recorded suite run (sim time) replayed into fresh field + robot nodes
+reproduces the recorded commands to 1e-9 deg; a tampered log does not."""
+
+import subprocess
+import sys
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from nodes_helpers import Probe  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+from test_log_record import recorder, stop, wait_count  # noqa: E402
+
+from fps_coords.design import read_design  # noqa: E402
+from fps_coords.log.compare import compare  # noqa: E402
+from fps_coords.log.reader import LogReader  # noqa: E402
+from fps_coords.log.writer import LogWriter  # noqa: E402
+from fps_coords.times import jd_to_unix_ns, utc_jd  # noqa: E402
+from fps_msgs_py.topics import ROBOT_COMMANDS  # noqa: E402
+from launch_scripts.launch_suite import child_environment, launch  # noqa: E402
+
+EXAMPLE = __import__("fps_coords.nodes.design", fromlist=["default_design_file"]).default_design_file()
+
+
+@pytest.fixture(scope="module")
+def night(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("night") / "night.mcap")
+    doc = read_design(EXAMPLE)[0]
+    probe = Probe(start_ns=jd_to_unix_ns(*utc_jd(doc["time"])))
+    rec = recorder(path)
+    sim = {"use_sim_time": True}
+    suite = launch(["design", "pointing", "field", "robot"], dict(design=sim, pointing={**sim, "rate_hz": 5.0},
+                                                                field=sim, robot=sim))
+    try:
+        probe.spin_until(lambda: len(probe.msgs[ROBOT_COMMANDS.name]) >= 8, 60, "8 robot commands from the suite")
+        wait_count(path, 30, 30, "recorded messages")
+    finally:
+        codes = suite.shutdown()
+        code, err = stop(rec)
+        probe.close()
+    assert code == 0 and all(c == 0 for c in codes.values()), (codes, err)
+    return path
+
+
+def test_compare_reproduces_recorded_commands(night):
+    counts = {t.name: t.count for t in LogReader(night).topics()}
+    assert counts[ROBOT_COMMANDS.name] >= 5 and counts["/clock"] > 0
+    result = compare(night, 1e-9)
+    assert result.ok, result.lines()
+    assert result.n_commands == counts[ROBOT_COMMANDS.name] and len(result.per_robot) == 500
+    assert result.max_deg <= 1e-9
+
+
+def test_compare_cli_fails_on_a_tampered_log(night, tmp_path):
+    r = LogReader(night)
+    bad = str(tmp_path / "tampered.mcap")
+    w = LogWriter(bad, r.metadata)
+    for t in r.topics():
+        w.add_topic(t.name, t.type)
+    done = False
+    for m in r.messages():
+        if m.topic == ROBOT_COMMANDS.name and not done:
+            m.message.position[0] += 1e-6  # rad: 5.7e-5 deg on robot 1's alpha
+            done = True
+        w.write(m.topic, serialize_message(m.message), m.log_time_ns, m.publish_time_ns)
+    w.close()
+    out = subprocess.run([sys.executable, "-m", "fps_coords.log.cli", "compare", bad], env=child_environment(),
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "FAIL" in out.stdout.splitlines()[-1] and "robot " in out.stdout
