@@ -23,13 +23,14 @@ def _time_ns(text):
 def _out(path):
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".png", ".svg"):
-        raise SystemExit(f"fps-plot: output {path!r}: use a .png or .svg file name")
+        raise _Usage(f"output {path!r}: use a .png or .svg file name")
     return path
 
 
 def _cmd_wok(opts):
     from .wok import draw_wok, save
 
+    _out(opts.output)
     if (opts.log is None) == (opts.design is None):
         raise _Usage("wok: give exactly one of --log LOG or --design DESIGN")
     if opts.design is not None:
@@ -53,6 +54,7 @@ def _cmd_night(opts):
     from .night import draw_night
     from .wok import save
 
+    _out(opts.output)
     night = read_night(opts.log, snapshots=False)
     if opts.field is not None and opts.field not in night.field_ids():
         raise _Usage(f"night: field {opts.field} is not in {opts.log} (fields {night.field_ids()})")
