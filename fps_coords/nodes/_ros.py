@@ -39,13 +39,18 @@ class FPSNode(Node):
     def __init__(self, name, **kwargs):
         super().__init__(name, **kwargs)
         self._checks = {}
+        self._descriptions = {}
         self._reported = set()
         self.diagnostics_pub = self.create_publisher(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, DIAGNOSTICS.qos)
         self.add_on_set_parameters_callback(self._on_set)
 
-    def declare(self, name, default, check=None, description=""):
+    def declare(self, name, default, check=None, description="", read_only=False):
+        """``read_only``: fixed at start-up (``site``, ``metrology``: what the node loaded); a change at
+        run time is refused by rclpy with a reason."""
         self._checks[name] = check
-        value = self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+        self._descriptions[name] = description
+        value = self.declare_parameter(name, default, ParameterDescriptor(description=description,
+                                                                          read_only=read_only)).value
         if check is not None and not check(value):
             raise ValueError(f"{self.get_name()}: parameter {name}={value!r} is invalid ({description})")
         return value
@@ -57,7 +62,8 @@ class FPSNode(Node):
         for p in params:
             check = self._checks.get(p.name)
             if check is not None and not check(p.value):
-                return SetParametersResult(successful=False, reason=f"{p.name}={p.value!r} is invalid")
+                return SetParametersResult(successful=False,
+                                           reason=f"{p.name}={p.value!r} is invalid ({self._descriptions.get(p.name)})")
         return SetParametersResult(successful=True)
 
     def now_ns(self):

@@ -22,7 +22,9 @@ from .pointing import _site_ok
 class CameraNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("camera", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name")
+        site = self.declare("site", "APO", _site_ok, "site name", read_only=True)
+        metrology = self.declare("metrology", "", lambda v: isinstance(v, str),
+                                 "metrology folder ('' = the site's shipped one)", read_only=True)
         self.declare("true_scale", 0.0, lambda v: v == 0.0 or (finite(v) and 0.9 < v < 1.1), "0 = the site's")
         self.declare("rotation", 0.0, finite, "true rotation, deg")
         self.declare("offset_x", 0.0, finite, "true offset along wok x, mm")
@@ -31,7 +33,7 @@ class CameraNode(FPSNode):
         self.declare("seed", 0, lambda v: isinstance(v, int) and v >= 0, "noise seed")
         self.declare("truth_time_s", [0.0], lambda v: all(finite(x) for x in v), "true scale table: Unix s")
         self.declare("truth_scale", [0.0], lambda v: all(finite(x) for x in v), "true scale table: scales")
-        inst = Instrument(site)
+        inst = Instrument(site, metrology=metrology or None)
         self.field = FieldLogic(inst)
         self.model = CameraModel(inst, true_scale=self.param("true_scale") or None, rotation=self.param("rotation"),
                                  offset_x=self.param("offset_x"), offset_y=self.param("offset_y"),

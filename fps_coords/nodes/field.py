@@ -26,10 +26,12 @@ from .pointing import _site_ok
 class FieldNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("field", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name")
+        site = self.declare("site", "APO", _site_ok, "site name", read_only=True)
+        metrology = self.declare("metrology", "", lambda v: isinstance(v, str),
+                                 "metrology folder ('' = the site's shipped one)", read_only=True)
         self.declare("scale_min", 0.99, positive, "lowest plausible guider scale")
         self.declare("scale_max", 1.01, positive, "highest plausible guider scale")
-        self.logic = FieldLogic(Instrument(site))
+        self.logic = FieldLogic(Instrument(site, metrology=metrology or None))
         self.scale = None  # None: the site's default
         self.field_id = None
         self.targets = None

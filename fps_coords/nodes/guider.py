@@ -30,7 +30,9 @@ _KEEP = 32  # boresights remembered for matching centroids by stamp
 class GuiderNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("guider", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name")
+        site = self.declare("site", "APO", _site_ok, "site name", read_only=True)
+        metrology = self.declare("metrology", "", lambda v: isinstance(v, str),
+                                 "metrology folder ('' = the site's shipped one)", read_only=True)
         self.declare("default_scale", 0.0, lambda v: v == 0.0 or positive(v), "fallback scale; 0 = the site's")
         is_int = lambda v: isinstance(v, int) and v >= 1  # noqa: E731
         self.declare("min_stars", 4, is_int, "fewest stars in a fit")
@@ -41,7 +43,7 @@ class GuiderNode(FPSNode):
         self.declare("recency_s", 120.0, positive, "e-folding time of the recency weights, s")
         self.declare("clip_sigma", 3.0, positive, "sigma clip of the history")
         self.declare("max_step_ppm", 100.0, non_negative, "largest applied change per update, ppm")
-        inst = Instrument(site)
+        inst = Instrument(site, metrology=metrology or None)
         self.field = FieldLogic(inst)
         self.model = GuiderModel(inst, **self._model_kwargs())
         self.add_post_set_parameters_callback(self._after_set)

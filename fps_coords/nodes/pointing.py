@@ -29,7 +29,7 @@ def _site_ok(v):
 class PointingNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("pointing", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name")
+        site = self.declare("site", "APO", _site_ok, "site name", read_only=True)
         self.declare("field_id", 0, lambda v: isinstance(v, int), "field id of the parameter field")
         self.declare("ra", 35.0, lambda v: finite(v) and 0 <= v < 360, "field centre ra, ICRS deg")
         self.declare("dec", 20.0, lambda v: finite(v) and -90 <= v <= 90, "field centre dec, ICRS deg")
