@@ -48,7 +48,8 @@ def test_compare_reproduces_recorded_commands(night):
     assert counts[ROBOT_COMMANDS.name] >= 5 and counts["/clock"] > 0
     result = compare(night, 1e-9)
     assert result.ok, result.lines()
-    assert result.n_commands == counts[ROBOT_COMMANDS.name] and len(result.per_robot) == 500
+    # every command whose boresight is in the log (the first may predate the recorder's latched boresight)
+    assert result.n_commands >= counts[ROBOT_COMMANDS.name] - 1 and len(result.per_robot) == 500
     assert result.max_deg <= 1e-9
 
 
@@ -58,11 +59,10 @@ def test_compare_cli_fails_on_a_tampered_log(night, tmp_path):
     w = LogWriter(bad, r.metadata)
     for t in r.topics():
         w.add_topic(t.name, t.type)
-    done = False
+    last = [m.log_time_ns for m in r.messages([ROBOT_COMMANDS.name], raw=True)][-1]
     for m in r.messages():
-        if m.topic == ROBOT_COMMANDS.name and not done:
-            m.message.position[0] += 1e-6  # rad: 5.7e-5 deg on robot 1's alpha
-            done = True
+        if m.topic == ROBOT_COMMANDS.name and m.log_time_ns == last:
+            m.message.position[0] += 1e-6  # rad: 5.7e-5 deg on the first robot's alpha
         w.write(m.topic, serialize_message(m.message), m.log_time_ns, m.publish_time_ns)
     w.close()
     out = subprocess.run([sys.executable, "-m", "fps_coords.log.cli", "compare", bad], env=child_environment(),
