@@ -109,10 +109,16 @@ def recorded(tmp_path_factory):
     return path, msgs, err, folder
 
 
-def same(got, msgs):
-    assert [m.topic for m in got] == [t for t, _ in msgs]
-    for m, (topic, msg) in zip(got, msgs):
-        assert m.message == deserialize_message(serialize_message(msg), type(msg)), topic
+def same(got, msgs, across_topics=True):
+    """Equal messages in the same order (per topic; across topics too unless ``across_topics`` is
+    False: separate DDS writers do not order deliveries between topics, so a replay under load
+    can swap two messages of different topics published close together)."""
+    if across_topics:
+        assert [m.topic for m in got] == [t for t, _ in msgs]
+    for topic in {t for t, _ in msgs}:
+        a = [m.message for m in got if m.topic == topic]
+        b = [deserialize_message(serialize_message(msg), type(msg)) for t, msg in msgs if t == topic]
+        assert a == b, topic
 
 
 def test_recorder_records_every_type_and_latched(recorded):
@@ -138,7 +144,9 @@ def test_record_replay_record_same_messages(recorded):
     wait_count(again, len(msgs), 20, "re-recorded messages")
     code, err = stop(rec)
     assert code == 0, err
-    same(list(LogReader(again).messages()), msgs)
+    got = list(LogReader(again).messages())
+    same(got, msgs, across_topics=False)
+    assert sorted(m.topic for m in got) == sorted(t for t, _ in msgs)
 
 
 def test_sigkilled_recorder_leaves_readable_prefix(tmp_path):

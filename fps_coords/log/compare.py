@@ -53,7 +53,7 @@ def _wrap(d):
     return (d + 180.0) % 360.0 - 180.0
 
 
-def compare(path, tolerance_deg=1e-9, *, timeout_s=20.0, params=None, retries=3):
+def compare(path, tolerance_deg=1e-9, *, timeout_s=30.0, params=None, resend_s=1.0):
     """Replay ``path``'s inputs into fresh field + robot nodes; returns a :class:`CompareResult`.
     ``params``: {node: {name: value}} overrides for the launched nodes."""
     import numpy as np
@@ -108,6 +108,7 @@ def compare(path, tolerance_deg=1e-9, *, timeout_s=20.0, params=None, retries=3)
                           and node.count_publishers(ROBOT_COMMANDS.name) >= 1
                           and pubs[DESIGN_TARGETS.name].get_subscription_count() >= 1, timeout_s):
             raise LogError("field / robot nodes did not come up", path=reader.path)
+        spin_until(lambda: False, 0.5)  # the nodes' side of discovery lags what this side sees
         for topic, data in inputs:
             stamp = cdr_leading_stamp_ns(data)
             if topic != BORESIGHT.name:
@@ -115,10 +116,11 @@ def compare(path, tolerance_deg=1e-9, *, timeout_s=20.0, params=None, retries=3)
                 spin_until(lambda: False, 0.2)  # let the field node take it before the next boresight
                 continue
             want = stamp in recorded
-            for _ in range(retries if want else 1):
+            deadline = time.monotonic() + timeout_s
+            while True:  # re-send until answered: the first ones can race discovery and the latched design
                 clock.publish(Clock(clock=ns_to_stamp(stamp)))
                 pubs[topic].publish(data)
-                if not want or spin_until(lambda: stamp in got, timeout_s / retries):
+                if not want or spin_until(lambda: stamp in got, resend_s) or time.monotonic() > deadline:
                     break
             if not want:
                 continue
