@@ -76,6 +76,9 @@ setup(
             "fps-camera-node = fps_coords.nodes.camera:main",
             "fps-compose = fps_coords.nodes.compose:main",
             "fps-launch = launch_scripts.launch_suite:main",
+            "fps-record = fps_coords.nodes.recorder:main",
+            "fps-replay = fps_coords.nodes.player:main",
+            "fps-log = fps_coords.log.cli:main",
         ],
     },
 )
