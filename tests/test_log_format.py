@@ -169,14 +169,11 @@ def test_mcap_ros2_decoder_equals(log):
 
 
 def _npm_ready():
-    if shutil.which("node") is None or shutil.which("npm") is None:
-        pytest.skip("node/npm not installed (CI installs them with apt in .ci/run where apt is available)")
+    # Nothing is downloaded at test time: .ci/run installs the pinned packages (npm ci) beforehand.
+    if shutil.which("node") is None:
+        pytest.skip("node not installed (CI installs Node.js with apt in .ci/run where apt is available)")
     if not os.path.isdir(os.path.join(JS_DIR, "node_modules", "@mcap", "core")):
-        try:
-            subprocess.run(["npm", "install", "--no-audit", "--no-fund"], cwd=JS_DIR, check=True, timeout=300,
-                           capture_output=True)
-        except (subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
-            pytest.skip(f"npm install of the Foxglove packages failed (no registry?): {exc}")
+        pytest.skip("Foxglove packages not installed: run `npm ci --prefix tests/js` (as .ci/run does)")
 
 
 def test_foxglove_decoder_equals(log):
