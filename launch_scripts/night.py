@@ -46,7 +46,7 @@ def suite_parameters(plan, slots, rate_hz=None):
         field={**common, "site": site},
         robot={**common, "site": site},
         guider={**common, "site": site},
-        camera={**common, "site": site, **plan.truth.camera_parameters()},
+        camera={**common, "site": site, "after_wok": True, **plan.truth.camera_parameters()},
     )
 
 

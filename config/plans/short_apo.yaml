@@ -1,5 +1,5 @@
 # A short APO night for tests and laptops: 2 fields x 2 exposures of 60 s at 1 Hz (~4.5 min sim).
-# The truth drifts fast (60 ppm/h plus a 2 C/h fall at 15 ppm/C) so tracking shows in minutes.
+# The truth drifts fast (60 ppm/h plus a 2 C/h fall at -15 ppm/C: +90 ppm/h) so tracking shows in minutes.
 name: short-apo
 site: APO
 night: {start: "2026-12-14T04:00:00", end: "2026-12-14T05:00:00"}
@@ -11,7 +11,7 @@ weather:
 truth:
   seed: 11
   initial_error_ppm: 300
-  ppm_per_c: 15.0
+  ppm_per_c: -15.0               # the scale grows as it cools
   drift_ppm_per_hour: 60.0
   rotation_deg: 0.002
   offset_mm: [0.01, -0.005]

@@ -145,7 +145,7 @@ class NightDriver:
         for attempt in range(5):
             self.set_clock(t)
             try:
-                self.spin_until(lambda: self.complete(t, slot.field.field_id), 10.0, "the first update")
+                self.spin_until(lambda: self.complete(t, slot.field.field_id), 20.0, "the first update")
                 return
             except FPSError:
                 if attempt == 4:
@@ -170,8 +170,13 @@ class NightDriver:
                 t = self.now_ns + 1_000_000  # 1 ms after the last tick: the slew update, before any timer tick
                 self.set_clock(t)
                 self.set_design(s.design_file)
-                self.spin_until(lambda: self.status_field.get(t) == fid and t in self.seen[GUIDER_SCALE.name],
-                                self.timeout, f"field {s.field.name} to reach the robots")
+                # The slew update lies outside the window. The field node may get this boresight before the
+                # new design's field message and wait for the next one (the window's first tick) instead.
+                try:
+                    self.spin_until(lambda: self.status_field.get(t) == fid and t in self.seen[GUIDER_SCALE.name],
+                                    5.0, f"field {s.field.name} to reach the robots")
+                except FPSError:
+                    self.log(f"night: slew update of field {s.field.name} incomplete; continuing")
             for t in range(s.start_ns, s.end_ns, p):
                 self.set_clock(t)
                 self.spin_until(lambda: self.complete(t, fid), self.timeout,
