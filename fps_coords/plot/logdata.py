@@ -62,6 +62,73 @@ def open_log(path):
     return LogReader(path)
 
 
+import collections
+
+_Raw = collections.namedtuple("_Raw", "topic log_time_ns publish_time_ns message")
+
+
+def raw_messages(reader, topics):
+    """Yield (topic, log_time_ns, publish_time_ns, cdr bytes) of ``topics`` in file order.
+
+    A complete file is read through its summary (mcap's public reader API) and its chunks are
+    walked with ``struct``: only the channel id of a record is looked at before it is skipped, so
+    a night's 250k messages cost a second rather than the ~100 us a record of a general reader.
+    A file without a summary, or with an unknown compression, goes through
+    ``LogReader.messages(raw=True)`` (which also reports damage).
+    """
+    import struct
+
+    from mcap.reader import make_reader
+
+    wanted = set(topics)
+    try:
+        with open(reader.path, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+            if summary is None or not summary.chunk_indexes:
+                raise ValueError("no summary")
+            ids = {cid: c.topic for cid, c in summary.channels.items() if c.topic in wanted}
+            chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+            if any(c.compression not in ("", "zstd", "lz4") for c in chunks):
+                raise ValueError("compression")
+            out = []
+            for ci in chunks:
+                if ci.message_index_offsets and not (set(ci.message_index_offsets) & set(ids)):
+                    continue
+                fh.seek(ci.chunk_start_offset + 9)
+                body = fh.read(ci.chunk_length - 9)
+                clen = struct.unpack_from("<I", body, 28)[0]
+                comp = body[32:32 + clen].decode()
+                rlen = struct.unpack_from("<Q", body, 32 + clen)[0]
+                data = body[40 + clen:40 + clen + rlen]
+                if comp == "zstd":
+                    import zstandard
+
+                    data = zstandard.ZstdDecompressor().decompress(data, max_output_size=ci.uncompressed_size)
+                elif comp == "lz4":
+                    import lz4.frame
+
+                    data = lz4.frame.decompress(data)
+                pos, end = 0, len(data)
+                unpack = struct.unpack_from
+                while pos < end:
+                    op, length = unpack("<BQ", data, pos)
+                    pos += 9
+                    if op == 0x05:
+                        cid = unpack("<H", data, pos)[0]
+                        topic = ids.get(cid)
+                        if topic is not None:
+                            log_t, pub_t = unpack("<QQ", data, pos + 6)
+                            out.append((topic, log_t, pub_t, data[pos + 22:pos + length]))
+                    pos += length
+                yield from out
+                out.clear()
+            return
+    except (ValueError, OSError, struct.error, KeyError):
+        pass
+    for m in reader.messages(topics=list(wanted), raw=True):
+        yield m.topic, m.log_time_ns, m.publish_time_ns, m.message
+
+
 def _require(reader, names, what):
     counts = {t.name: t.count for t in reader.topics()}
     missing = [n for n in names if counts.get(n, 0) == 0]
@@ -82,6 +149,48 @@ def _decode(reader, topic, data):
 
     t = _topic(topic)
     return t.from_msg(deserialize_message(data, t.msg_type))
+
+
+_POINT_FORMATS = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+
+
+class _OneRowDecoder:
+    """Decode a single-row record topic fast: after one full decode (deserialise + schema check)
+    proves the layout, later messages are read straight from the CDR bytes (the point data is the
+    byte sequence just before the trailing ``is_dense`` flag), checked by the sequence length; any
+    message that does not fit goes through the full decode."""
+
+    def __init__(self, reader, topic):
+        self.reader, self.topic = reader, topic
+        self.dtype = self.length = None
+
+    def __call__(self, data):
+        import struct
+
+        n = self.length
+        if n is not None and len(data) > n + 9:
+            endian = "<" if data[1] & 1 else ">"
+            if struct.unpack_from(endian + "I", data, len(data) - 1 - n - 4)[0] == n:
+                return np.frombuffer(data, self.dtype, count=1, offset=len(data) - 1 - n)
+        rows = _decode(self.reader, self.topic, data)
+        if self.length is None:
+            self._learn(data, rows)
+        return rows
+
+    def _learn(self, data, rows):
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(data, _topic(self.topic).msg_type)
+        if msg.width * msg.height != 1 or any(f.count != 1 or f.datatype not in _POINT_FORMATS for f in msg.fields):
+            return
+        order = ">" if msg.is_bigendian else "<"
+        dt = np.dtype(dict(names=[f.name for f in msg.fields], offsets=[f.offset for f in msg.fields],
+                           formats=[order + _POINT_FORMATS[f.datatype] for f in msg.fields], itemsize=msg.point_step))
+        if not set(rows.dtype.names) <= set(dt.names):
+            return
+        fast = np.frombuffer(bytes(msg.data), dt, count=1)
+        if all(np.array_equal(fast[k], rows[k], equal_nan=rows[k].dtype.kind == "f") for k in rows.dtype.names):
+            self.dtype, self.length = dt, msg.point_step
 
 
 def _columns(rows):
@@ -126,24 +235,40 @@ def wok_rows(path, *, time_ns=None, field_id=None):
         site = site_of(reader)
         chosen = None
         if field_id is None:
-            for m in reader.messages(topics=[ROBOT_STATUS], raw=True):
+            for m in map(_Raw._make, raw_messages(reader, [ROBOT_STATUS])):
                 s = _stamp(m.message, m.log_time_ns)
                 if time_ns is None or s <= time_ns:
                     if chosen is None or s >= chosen[0]:
                         chosen = (s, m.message)
         else:
-            for m in reader.messages(topics=[ROBOT_STATUS], raw=True):
-                rows = _decode(reader, ROBOT_STATUS, m.message)
-                if len(rows) and int(rows["field_id"][0]) == int(field_id):
-                    chosen = (_stamp(m.message, m.log_time_ns), m.message)
+            # Decode one status every 30 s of stamps; once one is of the field, the first of the
+            # field is among the raw ones since the previous decode.
+            pending = []
+            last = None
+
+            def of_field(data):
+                rows = _decode(reader, ROBOT_STATUS, data)
+                return bool(len(rows)) and int(rows["field_id"][0]) == int(field_id)
+
+            for m in map(_Raw._make, raw_messages(reader, [ROBOT_STATUS])):
+                s = _stamp(m.message, m.log_time_ns)
+                pending.append((s, m.message))
+                if last is not None and s - last < 30e9:
+                    continue
+                last = s
+                if of_field(m.message):
+                    chosen = next(p for p in pending if of_field(p[1]))
                     break
+                pending = []
+            if chosen is None and pending:
+                chosen = next((p for p in pending if of_field(p[1])), None)
         if chosen is None:
             what = f"field {field_id}" if field_id is not None else f"time {time_ns} ns (UTC)"
             raise ConfigurationError(f"{path}: no robot status for {what}")
         t = chosen[0]
         latest = {}
-        for m in reader.messages(topics=[WOK_TARGETS, BORESIGHT, DESIGN_FIELD, GUIDER_EXPECTED, GUIDER_CENTROIDS],
-                                 raw=True):
+        for m in map(_Raw._make, raw_messages(reader, [WOK_TARGETS, BORESIGHT, DESIGN_FIELD, GUIDER_EXPECTED,
+                                                        GUIDER_CENTROIDS])):
             s = _stamp(m.message, m.log_time_ns)
             if m.topic == DESIGN_FIELD:
                 s = min(s, t)  # latched design: loaded once, whatever its stamp
@@ -299,24 +424,21 @@ def read_night(path, *, status_every_s=30.0, snapshots=True):
         radius = {}
         last_status = {}
         seen_wok = set()
-        from fps_msgs_py.topics import BORESIGHT as BT, GUIDER_SCALE as GT
-
-        from rclpy.serialization import deserialize_message
-
+        bore_rows, scale_rows = _OneRowDecoder(reader, BORESIGHT), _OneRowDecoder(reader, GUIDER_SCALE)
         snapshots = {}
         latest = {}  # raw (stamp, bytes) of the context topics, for the snapshots
-        for m in reader.messages(topics=[BORESIGHT, GUIDER_SCALE, ROBOT_STATUS, WOK_TARGETS, DESIGN_FIELD,
-                                         GUIDER_EXPECTED, GUIDER_CENTROIDS], raw=True):
+        for m in map(_Raw._make, raw_messages(reader, [BORESIGHT, GUIDER_SCALE, ROBOT_STATUS, WOK_TARGETS,
+                                                            DESIGN_FIELD, GUIDER_EXPECTED, GUIDER_CENTROIDS])):
             t = _stamp(m.message, m.log_time_ns)
             if m.topic in (WOK_TARGETS, BORESIGHT, DESIGN_FIELD, GUIDER_EXPECTED, GUIDER_CENTROIDS):
                 latest[m.topic] = (t, m.message)
             if m.topic == BORESIGHT:
-                row = BT.from_msg(deserialize_message(m.message, BT.msg_type))[0]
+                row = bore_rows(m.message)[0]
                 b["time_ns"].append(t)
                 for k in ("field_id", "alt", "az", "parallactic_angle"):
                     b[k].append(row[k])
             elif m.topic == GUIDER_SCALE:
-                row = GT.from_msg(deserialize_message(m.message, GT.msg_type))[0]
+                row = scale_rows(m.message)[0]
                 sc["time_ns"].append(t)
                 for k in ("field_id", "scale", "applied_scale", "accepted", "rms", "n_stars"):
                     sc[k].append(row[k])
