@@ -19,10 +19,16 @@ import os
 import sys
 import time
 
+from rclpy.qos import HistoryPolicy, QoSProfile
+
 from ..log.msgdef import message_class
 from ..log.qos import qos_to_dict, topic_qos
+
 from ..log.recorder import RecordSession, parse_pairs, recording_metadata
 from ._ros import FPSNode, positive, run
+
+#: Subscription queue depth of the recorder for every topic (messages held between executor turns).
+RECORD_QUEUE_DEPTH = 1000
 
 
 def _default_output():
@@ -75,7 +81,12 @@ class RecorderNode(FPSNode):
         def callback(data, info, name=name):
             self.session.on_message(name, data, time.time_ns(), info.get("publication_sequence_number"))
 
-        self._subs[name] = self.create_subscription(cls, name, callback, qos, raw=True)
+        # Same reliability / durability as the topic's contract, but a deep queue: a latched topic's
+        # depth 1 would let a burst (two scale fits between two executor turns) overwrite a
+        # message before it is written.
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(int(qos.depth), RECORD_QUEUE_DEPTH),
+                          reliability=qos.reliability, durability=qos.durability)
+        self._subs[name] = self.create_subscription(cls, name, callback, deep, raw=True)
 
     def _discovered_qos(self, name):
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
