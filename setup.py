@@ -79,6 +79,10 @@ setup(
             "fps-record = fps_coords.nodes.recorder:main",
             "fps-replay = fps_coords.nodes.player:main",
             "fps-log = fps_coords.log.cli:main",
+            "fps-night = launch_scripts.night:main",
+            "fps-plot = fps_coords.plot.cli:main",
+            "fps-report = fps_coords.plot.cli:report_main",
+            "fps-markers-node = fps_coords.nodes.markers:main",
         ],
     },
 )
