@@ -320,6 +320,18 @@ GUIDER_SCALE_SCHEMA = RecordSchema(
     single_row=True,
 )
 
+SIM_TRUTH_SCHEMA = RecordSchema(
+    columns=(
+        Column("scale", "f8", ONE, "true focal -> wok scale factor the simulated cameras see"),
+        Column("rotation", "f8", DEG, "true rotation error of the simulated sky"),
+        Column("offset_x", "f8", MM, "true offset error along wok x"),
+        Column("offset_y", "f8", MM, "true offset error along wok y"),
+        Column("temperature", "f8", "C", "simulated ambient temperature"),
+    ),
+    doc="The simulator's truth at the stamp time (what the guider should measure).",
+    single_row=True,
+)
+
 # --------------------------------------------------------------------------- topics
 
 DESIGN_FIELD = RecordTopic(
@@ -426,6 +438,15 @@ MARKERS = Topic(
     doc="Reserved: visualisation of the wok (robots, targets, GFAs) for Foxglove/RViz.",
 )
 
+SIM_TRUTH = RecordTopic(
+    name="/fps/sim/truth",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_WOK,
+    schema=SIM_TRUTH_SCHEMA,
+    doc="Simulated nights only: the truth the simulated cameras see, one row per clock step. Stamp: sim time.",
+)
+
 #: Every topic of the contract, by name.
 TOPICS = {
     t.name: t
@@ -443,6 +464,7 @@ TOPICS = {
         DIAGNOSTICS,
         CLOCK_TOPIC,
         MARKERS,
+        SIM_TRUTH,
     )
 }
 #: The PointCloud2 record topics, by name.

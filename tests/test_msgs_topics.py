@@ -44,8 +44,9 @@ EXPECTED = {
         "LATCHED",
         "wok",
     ),
+    "/fps/sim/truth": ("scale rotation offset_x offset_y temperature", "STREAM", "wok"),
 }
-KNOWN_UNITS = {"deg", "mm", "pix", "mas", "mas/yr", "yr", "d", "mag", "adu", "1", ""}
+KNOWN_UNITS = {"deg", "mm", "pix", "mas", "mas/yr", "yr", "d", "mag", "adu", "1", "C", ""}
 
 
 def sample(topic, n, seed=0):
@@ -126,7 +127,7 @@ class TestContract:
 
     def test_single_row_topics(self):
         single = {t.name for t in RECORD_TOPICS if t.schema.single_row}
-        assert single == {"/fps/design/field", "/fps/boresight", "/fps/guider/scale"}
+        assert single == {"/fps/design/field", "/fps/boresight", "/fps/guider/scale", "/fps/sim/truth"}
 
     def test_gfa_frames(self):
         assert [T.gfa_frame(i) for i in T.GFA_IDS] == ["gfa1", "gfa2", "gfa3", "gfa4", "gfa5", "gfa6"]

@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 
 from fps_msgs_py.stamps import ns_to_stamp, stamp_to_ns
 from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DESIGN_FIELD, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS,
-                                TOPICS, WOK_TARGETS)
+                                SIM_TRUTH, TOPICS, WOK_TARGETS)
 
 from ..errors import FPSError
 from .plan import hhmm
@@ -50,6 +50,7 @@ class NightDriver:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.clock_pub = self.node.create_publisher(Clock, CLOCK_TOPIC.name, CLOCK_TOPIC.qos)
+        self.truth_pub = self.node.create_publisher(SIM_TRUTH.msg_type, SIM_TRUTH.name, SIM_TRUTH.qos)
         self.params = AsyncParameterClient(self.node, "design")
         self.seen = {ROBOT_STATUS.name: set(), ROBOT_COMMANDS.name: set(), GUIDER_SCALE.name: set()}
         self.status_field = {}
@@ -94,6 +95,12 @@ class NightDriver:
     def set_clock(self, t_ns):
         self.now_ns = int(t_ns)
         self.clock_pub.publish(Clock(clock=ns_to_stamp(self.now_ns)))
+        # The truth goes into the log too, so plots and reviews can compare the guider against it.
+        tr = self.plan.truth
+        self.truth_pub.publish(SIM_TRUTH.to_msg(dict(
+            scale=[float(tr.scale(self.now_ns))], rotation=[float(tr.rotation_deg)],
+            offset_x=[float(tr.offset_mm[0])], offset_y=[float(tr.offset_mm[1])],
+            temperature=[float(tr.weather.temperature(self.now_ns))]), self.now_ns))
 
     def set_design(self, path):
         if not self.params.wait_for_services(timeout_sec=self.timeout):
