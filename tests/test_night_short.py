@@ -64,9 +64,6 @@ def test_guider_converges_and_tracks_the_drift_from_the_log(runs):
     assert s["fields"][1]["placement_um_max"] < CONVERGED_PPM * 1e-6 * 330 * 1e3  # < 1.7 um once converged
 
 
-@pytest.mark.xfail(strict=False, reason="the field node applies the latest guider scale it has received; under CPU "
-                   "load scale(t-1) can arrive after boresight(t), so a few updates (2 of 242 measured) use an older "
-                   "scale. Fix (fps_coords/nodes/field.py, not owned here): use the newest scale stamped before the boresight")
 def test_rerun_commands_the_same_angles(runs):
     a, b = (r["logged"].commands for r in runs[:2])
     common = sorted(a.keys() & b.keys())

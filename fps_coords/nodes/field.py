@@ -1,15 +1,22 @@
 """Field node: design targets -> wok positions for the published boresight and guider scale.
 
-Parameters: ``site``; ``scale_min`` / ``scale_max`` (plausible guider scale range). Subscribes
-the latched design field and targets, the boresight and the guider scale; on every boresight
-publishes WOK_TARGETS stamped with the boresight's stamp (flags: outside field model, below
-horizon, unassigned). Stale (older than the last used), malformed or out-of-range input is
+Parameters: ``site``; ``scale_min`` / ``scale_max`` (plausible guider scale range);
+``scale_wait_s`` (wall seconds a boresight may wait for the guider's scale of the previous one).
+Subscribes the latched design field and targets, the boresight and the guider scale; on every
+boresight publishes WOK_TARGETS stamped with the boresight's stamp (flags: outside field model,
+below horizon, unassigned). The scale in force at a boresight is the newest guider scale stamped
+before it; when the guider has been answering every boresight, a boresight waits (up to
+``scale_wait_s``) for the answer to the previous one, so a run's result depends on the stamps only,
+not on the order in which messages happen to arrive. Stale (older than the last used), malformed or out-of-range input is
 reported once (log) and on /diagnostics and ignored; the last good state is kept.
 """
 
+import bisect
 import math
+import time
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 
 from fps_msgs_py import MessageError
 from fps_msgs_py.diagnostics import flags_status
@@ -18,9 +25,13 @@ from fps_msgs_py.topics import BORESIGHT, DESIGN_FIELD, DESIGN_TARGETS, GUIDER_S
 
 from ..errors import FPSError
 from ..instrument import Instrument
-from ._ros import FPSNode, header_ns, positive, run
+from ._ros import FPSNode, finite, header_ns, positive, run
 from .logic import FieldLogic, check_boresight_row
 from .pointing import _site_ok
+
+
+#: Guider scales kept (by stamp) to pick the one in force at a boresight's time.
+_KEEP_SCALES = 64
 
 
 class FieldNode(FPSNode):
@@ -31,12 +42,18 @@ class FieldNode(FPSNode):
                                  "metrology folder ('' = the site's shipped one)", read_only=True)
         self.declare("scale_min", 0.99, positive, "lowest plausible guider scale")
         self.declare("scale_max", 1.01, positive, "highest plausible guider scale")
+        self.declare("scale_wait_s", 1.0, lambda v: finite(v) and v >= 0,
+                     "wall seconds a boresight may wait for the guider scale of the previous one (0: never)")
         self.logic = FieldLogic(Instrument(site, metrology=metrology or None))
-        self.scale = None  # None: the site's default
+        self.scales = []  # (stamp ns, applied scale) of the guider, oldest first, bounded
         self.field_id = None
         self.targets = None
         self.boresight = None
         self.last_ns = None
+        self.pending = None  # (row, t, previous stamp, wall deadline) of a boresight waiting for the guider
+        self.prev_stamp = None  # stamp of the boresight before the current one
+        # A steady (wall) clock: on sim time in lockstep the ROS clock stands still while we wait.
+        self.create_timer(0.05, self._check_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.pub = self.create_publisher(WOK_TARGETS.msg_type, WOK_TARGETS.name, WOK_TARGETS.qos)
         self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field_id, DESIGN_FIELD.qos)
         self.create_subscription(DESIGN_TARGETS.msg_type, DESIGN_TARGETS.name, self.on_targets, DESIGN_TARGETS.qos)
@@ -61,7 +78,19 @@ class FieldNode(FPSNode):
             self.problem("bad_scale", f"ignored guider scale: {exc}")
             return
         self.resolve("bad_scale")
-        self.scale = s
+        bisect.insort(self.scales, (header_ns(msg), s))
+        del self.scales[:-_KEEP_SCALES]
+        self._check_pending()
+
+    def scale_for(self, t):
+        """The newest guider scale stamped strictly before ``t`` (ns); None (the site default) if none.
+
+        Using the stamp, not the arrival order, makes a run reproducible: the guider's scale for the
+        exposure at t (computed from the centroids of t) may arrive before or after the boresight of
+        t itself, depending on load; either way boresight t uses the scale of the exposures before it.
+        """
+        k = bisect.bisect_left(self.scales, (t, -math.inf))
+        return self.scales[k - 1][1] if k else None
 
     def on_boresight(self, msg):
         rows = self.decode(BORESIGHT, msg, "bad_boresight", "boresight", lambda r: check_boresight_row(r[0]))
@@ -73,8 +102,32 @@ class FieldNode(FPSNode):
             self.problem("stale_boresight", f"ignored boresight stamped {t} ns, older than {self.last_ns} ns")
             return
         self.resolve("stale_boresight")
+        prev, before = (self.boresight[1] if self.boresight is not None else None), self.prev_stamp
+        self.prev_stamp = prev
         self.boresight = (row, t)
+        wait = self.param("scale_wait_s")
+        newest = self.scales[-1][0] if self.scales else None
+        if (wait > 0 and newest is not None and prev is not None and before is not None
+                and before <= newest < prev < t):
+            # The guider has been answering every boresight (it answered the one before the
+            # previous) and its scale for the previous one is still on the way: wait for it, so
+            # the scale in force is a function of the stamps only, not of arrival order.
+            self.pending = (row, t, prev, time.monotonic() + wait)
+            return
+        self.pending = None
         self.project(row, t)
+
+    def _check_pending(self):
+        if self.pending is None:
+            return
+        row, t, prev, deadline = self.pending
+        arrived = bool(self.scales) and self.scales[-1][0] >= prev
+        if arrived or time.monotonic() >= deadline:
+            if not arrived:
+                self.problem("scale_late", f"no guider scale for the boresight stamped {prev} ns within "
+                                           f"{self.param('scale_wait_s')} s; using the newest one")
+            self.pending = None
+            self.project(row, t)
 
     def project(self, row, t):
         if self.targets is None:
@@ -85,7 +138,7 @@ class FieldNode(FPSNode):
                                            f"{self.field_id}; waiting")
             return
         try:
-            cols = self.logic.compute(self.targets, row, t, self.scale)
+            cols = self.logic.compute(self.targets, row, t, self.scale_for(t))
         except FPSError as exc:
             self.problem("projection", f"cannot project the targets: {exc}")
             return
