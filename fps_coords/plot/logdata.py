@@ -430,6 +430,10 @@ def read_night(path, *, status_every_s=30.0, snapshots=True):
         for m in map(_Raw._make, raw_messages(reader, [BORESIGHT, GUIDER_SCALE, ROBOT_STATUS, WOK_TARGETS,
                                                             DESIGN_FIELD, GUIDER_EXPECTED, GUIDER_CENTROIDS])):
             t = _stamp(m.message, m.log_time_ns)
+            if t <= 0 and m.topic != DESIGN_FIELD:
+                # Stamped before the ROS clock ran (e.g. a node's initial state on sim time before
+                # the first /clock): no place on the night's time axis.
+                continue
             if m.topic in (WOK_TARGETS, BORESIGHT, DESIGN_FIELD, GUIDER_EXPECTED, GUIDER_CENTROIDS):
                 latest[m.topic] = (t, m.message)
             if m.topic == BORESIGHT:
