@@ -5,6 +5,10 @@ slots through the suite on sim time.
   window in turn and advanced only once that update's robot status (and commands) and guider scale
   -- stamped with the tick -- have arrived, so every update is complete and a rerun is identical.
   Between fields the clock jumps over the overhead.
+  An update still incomplete after ``gap_s`` (a node died or is restarting) is recorded in
+  :attr:`NightDriver.gaps` and the night goes on with the next tick; only when no update has
+  completed for ``timeout`` s does the night fail. If the design node came back with another field
+  (a restarted design node publishes its start-up design), the field's design is set again.
 * ``speed=F``: the clock runs continuously at F x wall time (overheads included) and nodes that fall
   behind simply see fewer updates.
 
@@ -26,7 +30,7 @@ from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DESIGN_FIELD, GUIDER_SCA
                                 SIM_TRUTH, TOPICS, WOK_TARGETS)
 
 from ..errors import FPSError
-from .plan import hhmm
+from .plan import hhmm, iso
 from .summary import NightSummary
 
 N_SIM_NODES = 6  # design pointing field robot guider camera: each subscribes /clock
@@ -38,8 +42,11 @@ class NightInterrupted(FPSError):
 
 
 class NightDriver:
-    def __init__(self, plan, slots, *, speed=None, summary=None, stop=None, log=print, timeout=30.0):
+    def __init__(self, plan, slots, *, speed=None, summary=None, stop=None, log=print, timeout=30.0,
+                 gap_s=5.0):
         self.plan, self.slots, self.speed = plan, slots, speed
+        self.gap_s = float(gap_s)
+        self.gaps = []  # (tick ns, field id, what was missing) of updates given up after gap_s
         self.summary = summary if summary is not None else NightSummary()
         self.stop = stop
         self.log = log
@@ -184,11 +191,40 @@ class NightDriver:
                                     5.0, f"field {s.field.name} to reach the robots")
                 except FPSError:
                     self.log(f"night: slew update of field {s.field.name} incomplete; continuing")
+            last_ok = time.monotonic()
             for t in range(s.start_ns, s.end_ns, p):
                 self.set_clock(t)
-                self.spin_until(lambda: self.complete(t, fid), self.timeout,
-                                f"the update at {hhmm(t)} of field {s.field.name}")
+                what = f"the update at {hhmm(t)} of field {s.field.name}"
+                try:
+                    self.spin_until(lambda: self.complete(t, fid), min(self.gap_s, self.timeout), what)
+                    last_ok = time.monotonic()
+                except NightInterrupted:
+                    raise
+                except FPSError:
+                    if time.monotonic() - last_ok >= self.timeout:
+                        raise FPSError(f"night driver: timed out after {self.timeout:g} s waiting for {what} "
+                                       f"(no update complete since)") from None
+                    self._gap(t, s)
             progress and progress(s, time.monotonic() - w0)
+
+    def _gap(self, t, slot):
+        """Give up update ``t`` (a node is down): record what was missing, re-set the design when
+        the design node is back with another field, and go on."""
+        fid = slot.field.field_id
+        missing = [name for name, ok in (("robot status", self.status_field.get(t) == fid),
+                                         ("robot commands", t in self.seen[ROBOT_COMMANDS.name]),
+                                         ("guider scale", t in self.seen[GUIDER_SCALE.name])) if not ok]
+        self.gaps.append((t, fid, missing))
+        self.log(f"night: update at {iso(t)[11:19]} of field {slot.field.name} incomplete after {self.gap_s:g} s "
+                 f"(missing {', '.join(missing)}): gap, continuing")
+        if self.design_field is not None and self.design_field != fid:
+            self.log(f"night: the design node publishes field {self.design_field}, not {fid}: setting it again")
+            try:
+                self.set_design(slot.design_file)
+            except NightInterrupted:
+                raise
+            except FPSError as exc:
+                self.log(f"night: {exc}")
 
     def _run_paced(self, progress):
         observed = [s for s in self.slots if not s.skipped]
