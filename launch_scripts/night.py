@@ -158,7 +158,7 @@ def run_night(plan_path, *, speed=None, compose=False, output=None, rate_hz=None
     else:
         logged = summary
     ran = [s for s in slots if s.skipped or s.start_ns <= driver.now_ns] if interrupted else slots
-    result["summary"] = logged.finish(ran, plan.truth)
+    result["summary"] = logged.finish(ran, plan.truth, period_ns=plan.period_ns)
     result["lines"] = format_summary(result["summary"], plan, wall_s)
     return result
 

@@ -26,6 +26,7 @@ class NightSummary:
         self.scale = {}  # stamp -> (field_id, applied_scale, accepted, fitted scale)
         self.commands = {}  # stamp -> (ids, alpha deg, beta deg)
         self.n_commands = 0
+        self.command_stamps = set()  # stamps of every robot command (gaps: updates without one)
 
     def add(self, topic, log_time_ns, publish_time_ns, msg):
         if topic == WOK_TARGETS.name:
@@ -52,6 +53,7 @@ class NightSummary:
                                                          int(row["accepted"]), float(row["scale"]))
         elif topic == ROBOT_COMMANDS.name:
             self.n_commands += 1
+            self.command_stamps.add(stamp_to_ns(msg.header.stamp))
             if self.keep_commands:
                 from fps_msgs_py.joints import joint_state_to_angles
 
@@ -63,9 +65,11 @@ class NightSummary:
             self.add(*m)
         return self
 
-    def finish(self, slots, truth):
+    def finish(self, slots, truth, period_ns=None):
         """Per-field and whole-night figures (a dict) for the observed ``slots`` and the ``truth``
-        (a :class:`fps_coords.sim.truth.TruthModel`)."""
+        (a :class:`fps_coords.sim.truth.TruthModel`). ``no_command`` per field: the boresight ticks
+        of the window (every ``period_ns``; without it, the updates with a robot status) that have no
+        robot command -- the gaps a node outage leaves."""
         fields, err_t, err_ppm = [], [], []
         sc_t = np.array(sorted(self.scale), dtype=np.int64)
         sc_v = np.array([self.scale[t][1] for t in sc_t]) if len(sc_t) else np.zeros(0)
@@ -79,6 +83,8 @@ class NightSummary:
             wk = inwin(self.wok)
             sc = inwin(self.scale)
             placed = [self.status[t][1] for t in st]
+            ticks = range(s.start_ns, s.end_ns, int(period_ns)) if period_ns else st
+            gaps = [t for t in ticks if t not in self.command_stamps]
             # placement error: the scale used for the wok at t is the guider's last applied before t
             place_um = []
             for t in wk:
@@ -90,7 +96,7 @@ class NightSummary:
             err_ppm += e
             fields.append(dict(
                 name=s.field.name, field_id=fid, skipped=False, start_ns=s.start_ns, end_ns=s.end_ns,
-                n_exposures=s.n_exposures, note=s.note, updates=len(st),
+                n_exposures=s.n_exposures, note=s.note, updates=len(st), no_command=len(gaps), no_command_ns=gaps,
                 targets=self.wok[wk[-1]][1] if wk else 0,
                 placed_min=min(placed) if placed else 0, placed_last=placed[-1] if placed else 0,
                 unreachable_max=max((self.status[t][2] for t in st), default=0),
@@ -106,7 +112,7 @@ class NightSummary:
         return dict(fields=fields, observed=sum(not f["skipped"] for f in fields),
                     skipped=sum(f["skipped"] for f in fields), updates=len(self.status),
                     guider_iterations=len(err), scale_error_t_ns=np.array(err_t, np.int64), scale_error_ppm=err,
-                    converged_after=conv,
+                    converged_after=conv, no_command=sum(len(f.get("no_command_ns", ())) for f in fields),
                     max_error_after_convergence_ppm=float(np.max(np.abs(err[conv:]))) if conv is not None else float("nan"),
                     placement_um_max=max((f.get("placement_um_max", 0.0) for f in fields
                                           if not f["skipped"] and np.isfinite(f["placement_um_max"])), default=0.0))
@@ -154,6 +160,13 @@ def format_summary(summary, plan, wall_s=None):
                      f"{f['unreachable_max']:>7} {f['outside_max']:>7} {f['lost_max']:>5} "
                      f"{f['scale_err_ppm_last']:>8.2f} {f['placement_um_max']:>9.3f}"
                      + (f"  ({f['note']})" if f["note"] else ""))
+    for f in summary["fields"]:
+        if not f["skipped"] and f["no_command"]:
+            from .plan import iso
+
+            shown = ", ".join(iso(t)[11:19] for t in f["no_command_ns"][:10])
+            lines.append(f"gaps: field {f['name']}: {f['no_command']} updates with no robot command ({shown}"
+                         f"{', ...' if f['no_command'] > 10 else ''})")
     conv = summary["converged_after"]
     lines.append(f"guider: |applied - truth| < {CONVERGED_PPM:g} ppm from iteration {conv} on"
                  f" (max {summary['max_error_after_convergence_ppm']:.2f} ppm after)" if conv is not None
