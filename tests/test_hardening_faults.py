@@ -106,16 +106,18 @@ def shm_clean():
         subprocess.run([fastdds, "shm", "clean"], env=env, capture_output=True, timeout=60)
 
 
-def run_night_with(plan_path, workdir, *, faults=(), recorder_kill=None, gap_s=GAP_S):
+def run_night_with(plan_path, workdir, *, faults=(), recorder_kill=None, gap_s=GAP_S, rate_hz=None, watch=None):
     """The night of ``run_night`` (same recorder, suite, lockstep driver), with a fault thread:
     ``faults`` (node, field index, tick, dead s) are SIGKILLed at that tick and restarted ``dead s`` later;
-    ``recorder_kill`` (field index, tick) SIGKILLs the recorder (not restarted). Returns a dict."""
+    ``recorder_kill`` (field index, tick) SIGKILLs the recorder (not restarted); ``rate_hz`` overrides
+    the plan's boresight rate; ``watch(suite, recorder, stop)`` runs in a thread during the night
+    (its return value is ``result["watch"]``). Returns a dict."""
     from fps_coords.sim.driver import NightDriver
 
     plan = load_plan(plan_path)
-    slots = plan.schedule()
+    slots = plan.schedule(rate_hz)
     plan.prepare_designs(slots, str(workdir))
-    params = suite_parameters(plan, slots)
+    params = suite_parameters(plan, slots, rate_hz)
     out = str(workdir / "night.mcap")
     lines, events, errors = [], [], []
     log_fh = open(workdir / "nodes.log", "w", encoding="utf-8")
@@ -144,16 +146,28 @@ def run_night_with(plan_path, workdir, *, faults=(), recorder_kill=None, gap_s=G
         except Exception as exc:  # noqa: BLE001 - reported by the main thread
             errors.append(exc)
 
-    thread = threading.Thread(target=inject, daemon=True)
+    watched = []
+
+    def watcher():
+        try:
+            watched.append(watch(suite, recorder, stop))
+        except Exception as exc:  # noqa: BLE001 - reported by the main thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=inject, daemon=True)]
+    if watch is not None:
+        threads.append(threading.Thread(target=watcher, daemon=True))
     try:
         wait_recorder_ready(driver)
         suite = launch(SIM_NODES, params, stdout=log_fh, stderr=log_fh)
-        thread.start()
+        for th in threads:
+            th.start()
         driver.run()
     finally:
         stop.set()
-        if thread.is_alive():
-            thread.join(timeout=30)
+        for th in threads:
+            if th.is_alive():
+                th.join(timeout=30)
         codes = suite.shutdown() if suite is not None else {}
         driver.close()
         codes.update(recorder.shutdown())
@@ -161,7 +175,8 @@ def run_night_with(plan_path, workdir, *, faults=(), recorder_kill=None, gap_s=G
         shm_clean()
     assert not errors, errors
     return dict(plan=plan, slots=slots, output=out, lines=lines, events=events, codes=codes, gaps=driver.gaps,
-                received=driver.summary.received, driver_summary=driver.summary)
+                received=driver.summary.received, driver_summary=driver.summary,
+                watch=watched[0] if watched else None)
 
 
 def read_log(path, recover=False):
