@@ -55,6 +55,16 @@ class RecordSession:
         self.counts.setdefault(topic, 0)
         self.drops.setdefault(topic, 0)
 
+    def set_single_publisher(self, topic, single):
+        """Whether ``topic`` has exactly one publisher now (drop detection runs only then).
+
+        Any change forgets the last sequence number: numbers seen while a restarted publisher's
+        dead endpoint was still listed are not a baseline for the new one (counting the gap as
+        drops would report messages that were never published to us as lost)."""
+        if self.single_publisher.get(topic) != single:
+            self._last_seq.pop(topic, None)
+        self.single_publisher[topic] = single
+
     def on_message(self, topic, data, receive_ns, publication_sequence=None):
         self.counts[topic] += 1
         if publication_sequence and self.single_publisher.get(topic, False):

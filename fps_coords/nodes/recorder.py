@@ -110,7 +110,7 @@ class RecorderNode(FPSNode):
                 except Exception as exc:  # noqa: BLE001 - an unknown type must not stop the recording
                     self.problem(f"cannot_record:{name}", f"cannot record {name} ({types[0]}): {exc}")
         for name in self._subs:
-            self.session.single_publisher[name] = self.count_publishers(name) == 1
+            self.session.set_single_publisher(name, self.count_publishers(name) == 1)
 
     def destroy_node(self):
         if not self.session.writer.closed:
