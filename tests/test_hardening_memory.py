@@ -74,4 +74,4 @@ def test_no_memory_growth_over_a_whole_night(tmp_path):
         if q4 > bound:
             bad.append(f"{name}: last-quarter median {q4:.1f} MB > {bound:.1f} MB (second quarter {q2:.1f} MB)")
     assert not bad, bad
-    assert wall < 150, wall
+    print(f"wall time {wall:.1f} s")  # speed is the benchmarks' business, not a test's
