@@ -39,3 +39,20 @@ def config_dir(path=None):
         if (cand / "sites.yaml").is_file():
             return cand
     raise ConfigurationError("no fps_coords configuration folder found; searched: " + ", ".join(tried))
+
+
+def load_yaml_mapping(path, what, error=ConfigurationError):
+    """The YAML mapping in ``path``; ``error`` (an FPSError class) naming ``what`` and the path when
+    the file cannot be read, is not valid YAML, or is not a mapping."""
+    import yaml
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh)
+    except OSError as exc:
+        raise error(f"{what} {os.fspath(path)!r}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise error(f"{what} {os.fspath(path)!r} is not valid YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise error(f"{what} {os.fspath(path)!r} must be a mapping, got {type(doc).__name__}")
+    return doc

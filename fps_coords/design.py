@@ -183,19 +183,10 @@ def read_design(path):
     """
     import os
 
-    import yaml
-
+    from .config import load_yaml_mapping
     from .errors import ConfigurationError
 
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as exc:
-        raise ConfigurationError(f"design file {path!r}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigurationError(f"design file {path!r} is not valid YAML: {exc}") from None
-    if not isinstance(doc, dict):
-        raise ConfigurationError(f"design file {path!r} must be a mapping")
+    doc = load_yaml_mapping(path, "design file")
     for key in ("site", "field_id", "design_id", "ra", "dec", "position_angle", "targets", "guide_stars"):
         if key not in doc:
             raise ConfigurationError(f"design file {path!r} has no key {key!r}")

@@ -27,6 +27,18 @@ def non_negative(v):
     return finite(v) and v >= 0
 
 
+def site_ok(v):
+    """True for a site name config/sites.yaml knows ("APO", "LCO")."""
+    from ..errors import FPSError
+    from ..sites import get_site
+
+    try:
+        get_site(v)
+        return True
+    except FPSError:
+        return False
+
+
 class FPSNode(Node):
     """A node with validated parameters and once-per-problem reporting.
 
@@ -54,6 +66,18 @@ class FPSNode(Node):
         if check is not None and not check(value):
             raise ValueError(f"{self.get_name()}: parameter {name}={value!r} is invalid ({description})")
         return value
+
+    def declare_instrument(self):
+        """Declare the read-only ``site`` and ``metrology`` parameters and load that Instrument.
+
+        ``metrology`` '' means the site's shipped folder; metrology of another site is refused
+        (CalibrationError at start-up)."""
+        from ..instrument import Instrument
+
+        site = self.declare("site", "APO", site_ok, "site name", read_only=True)
+        metrology = self.declare("metrology", "", lambda v: isinstance(v, str),
+                                 "metrology folder ('' = the site's shipped one)", read_only=True)
+        return Instrument(site, metrology=metrology or None)
 
     def param(self, name):
         return self.get_parameter(name).value

@@ -15,18 +15,14 @@ from fps_msgs_py import MessageError
 from fps_msgs_py.topics import BORESIGHT, DESIGN_GUIDE_STARS, GUIDER_CENTROIDS, WOK_TARGETS
 
 from ..errors import FPSError
-from ..instrument import Instrument
 from ._ros import FPSNode, finite, header_ns, non_negative, run
 from .logic import CameraModel, FieldLogic, check_boresight_row
-from .pointing import _site_ok
 
 
 class CameraNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("camera", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name", read_only=True)
-        metrology = self.declare("metrology", "", lambda v: isinstance(v, str),
-                                 "metrology folder ('' = the site's shipped one)", read_only=True)
+        inst = self.declare_instrument()
         self.declare("true_scale", 0.0, lambda v: v == 0.0 or (finite(v) and 0.9 < v < 1.1), "0 = the site's")
         self.declare("rotation", 0.0, finite, "true rotation, deg")
         self.declare("offset_x", 0.0, finite, "true offset along wok x, mm")
@@ -36,7 +32,6 @@ class CameraNode(FPSNode):
         self.declare("truth_time_s", [0.0], lambda v: all(finite(x) for x in v), "true scale table: Unix s")
         self.declare("truth_scale", [0.0], lambda v: all(finite(x) for x in v), "true scale table: scales")
         self.declare("after_wok", False, lambda v: isinstance(v, bool), "publish after the wok targets of the stamp")
-        inst = Instrument(site, metrology=metrology or None)
         self.field = FieldLogic(inst)
         self.model = CameraModel(inst, true_scale=self.param("true_scale") or None, rotation=self.param("rotation"),
                                  offset_x=self.param("offset_x"), offset_y=self.param("offset_y"),

@@ -24,10 +24,8 @@ from fps_msgs_py.flags import WokTargetFlags
 from fps_msgs_py.topics import BORESIGHT, DESIGN_FIELD, DESIGN_TARGETS, GUIDER_SCALE, WOK_TARGETS
 
 from ..errors import FPSError
-from ..instrument import Instrument
 from ._ros import FPSNode, finite, header_ns, positive, run
 from .logic import FieldLogic, check_boresight_row
-from .pointing import _site_ok
 
 
 #: Guider scales kept (by stamp) to pick the one in force at a boresight's time.
@@ -37,14 +35,12 @@ _KEEP_SCALES = 64
 class FieldNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("field", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name", read_only=True)
-        metrology = self.declare("metrology", "", lambda v: isinstance(v, str),
-                                 "metrology folder ('' = the site's shipped one)", read_only=True)
+        inst = self.declare_instrument()
         self.declare("scale_min", 0.99, positive, "lowest plausible guider scale")
         self.declare("scale_max", 1.01, positive, "highest plausible guider scale")
         self.declare("scale_wait_s", 1.0, lambda v: finite(v) and v >= 0,
                      "wall seconds a boresight may wait for the guider scale of the previous one (0: never)")
-        self.logic = FieldLogic(Instrument(site, metrology=metrology or None))
+        self.logic = FieldLogic(inst)
         self.scales = []  # (stamp ns, applied scale) of the guider, oldest first, bounded
         self.field_id = None
         self.targets = None

@@ -19,10 +19,8 @@ from fps_msgs_py.topics import BORESIGHT, DESIGN_FIELD, DESIGN_GUIDE_STARS, GUID
     GUIDER_SCALE
 
 from ..errors import FPSError
-from ..instrument import Instrument
 from ._ros import FPSNode, header_ns, non_negative, positive, run
 from .logic import FieldLogic, GuiderModel, check_boresight_row, expected_guide_pixels, match_by_catalog_id
-from .pointing import _site_ok
 
 _KEEP = 32  # boresights remembered for matching centroids by stamp
 
@@ -30,9 +28,7 @@ _KEEP = 32  # boresights remembered for matching centroids by stamp
 class GuiderNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("guider", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name", read_only=True)
-        metrology = self.declare("metrology", "", lambda v: isinstance(v, str),
-                                 "metrology folder ('' = the site's shipped one)", read_only=True)
+        inst = self.declare_instrument()
         self.declare("default_scale", 0.0, lambda v: v == 0.0 or positive(v), "fallback scale; 0 = the site's")
         is_int = lambda v: isinstance(v, int) and v >= 1  # noqa: E731
         self.declare("min_stars", 4, is_int, "fewest stars in a fit")
@@ -43,7 +39,6 @@ class GuiderNode(FPSNode):
         self.declare("recency_s", 120.0, positive, "e-folding time of the recency weights, s")
         self.declare("clip_sigma", 3.0, positive, "sigma clip of the history")
         self.declare("max_step_ppm", 100.0, non_negative, "largest applied change per update, ppm")
-        inst = Instrument(site, metrology=metrology or None)
         self.field = FieldLogic(inst)
         self.model = GuiderModel(inst, **self._model_kwargs())
         self.add_post_set_parameters_callback(self._after_set)

@@ -33,10 +33,8 @@ from fps_msgs_py.stamps import make_header
 from fps_msgs_py.topics import FRAME_WOK, MARKERS, ROBOT_STATUS, WOK_TARGETS
 
 from ..errors import FPSError
-from ..instrument import Instrument
 from ..plot.scene import gfa_outlines, robot_geometry, scene_from_rows
 from ._ros import FPSNode, header_ns, run
-from .pointing import _site_ok
 
 MM = 1e-3  #: wok mm -> marker metres
 IDS = dict(alpha_arms=1, beta_arms=2, fibres=3, targets=4, gfas=5, fiducials=6)
@@ -100,8 +98,7 @@ def build_markers(instrument, status, wok=None, stamp_ns=0):
 class MarkersNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("markers", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name")
-        self.inst = Instrument(site)
+        self.inst = self.declare_instrument()
         self.wok = None
         self.pub = self.create_publisher(MARKERS.msg_type, MARKERS.name, MARKERS.qos)
         self.create_subscription(WOK_TARGETS.msg_type, WOK_TARGETS.name, self.on_wok, WOK_TARGETS.qos)

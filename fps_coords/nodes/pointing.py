@@ -14,22 +14,14 @@ from fps_msgs_py.topics import BORESIGHT, DESIGN_FIELD
 
 from ..errors import FPSError
 from ..sites import get_site
-from ._ros import FPSNode, finite, positive, run
+from ._ros import FPSNode, finite, positive, run, site_ok
 from .logic import PointingLogic
-
-
-def _site_ok(v):
-    try:
-        get_site(v)
-        return True
-    except FPSError:
-        return False
 
 
 class PointingNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("pointing", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name", read_only=True)
+        site = self.declare("site", "APO", site_ok, "site name", read_only=True)
         self.declare("field_id", 0, lambda v: isinstance(v, int), "field id of the parameter field")
         self.declare("ra", 35.0, lambda v: finite(v) and 0 <= v < 360, "field centre ra, ICRS deg")
         self.declare("dec", 20.0, lambda v: finite(v) and -90 <= v <= 90, "field centre dec, ICRS deg")

@@ -25,18 +25,14 @@ from fps_msgs_py.topics import ROBOT_COMMANDS, ROBOT_STATUS, WOK_TARGETS
 
 from ..collision import CollisionModel
 from ..errors import FPSError
-from ..instrument import Instrument
 from ._ros import FPSNode, finite, header_ns, run
 from .logic import RobotLogic
-from .pointing import _site_ok
 
 
 class RobotNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("robot", **kwargs)
-        site = self.declare("site", "APO", _site_ok, "site name", read_only=True)
-        metrology = self.declare("metrology", "", lambda v: isinstance(v, str),
-                                 "metrology folder ('' = the site's shipped one)", read_only=True)
+        inst = self.declare_instrument()
         self.declare("park_alpha", 0.0, lambda v: finite(v) and 0 <= v < 360, "park / fallback alpha, deg")
         self.declare("park_beta", 180.0, lambda v: finite(v) and 0 <= v <= 180, "park / fallback beta, deg")
         self.declare("collision_mode", "resolve", lambda v: v in ("resolve", "refuse", "off"),
@@ -49,7 +45,7 @@ class RobotNode(FPSNode):
         self.declare("gfa_buffer", 2.0, lambda v: finite(v) and 0 <= v <= 10, "GFA housing buffer, mm")
         self.declare("gfa_edge_distance", 51.8, lambda v: finite(v) and v > 0, "GFA housing edge, mm from chip centre")
         self.declare("gfa_half_length", 56.5, lambda v: finite(v) and v > 0, "GFA housing half length, mm")
-        self.inst = Instrument(site, metrology=metrology or None)
+        self.inst = inst
         self.logic = RobotLogic(self.inst, self.param("park_alpha"), self.param("park_beta"))
         self._configure_collisions()
         self.add_post_set_parameters_callback(self._after_set)

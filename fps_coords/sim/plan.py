@@ -218,18 +218,10 @@ def _unknown(path, where, doc, allowed):
 
 def load_plan(path):
     """Read and validate a night plan (see the module doc). Raises PlanError."""
-    import yaml
+    from ..config import load_yaml_mapping
 
     path = str(path)
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as exc:
-        raise PlanError(f"night plan {path!r}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise PlanError(f"night plan {path!r} is not valid YAML: {exc}") from None
-    if not isinstance(doc, dict):
-        raise PlanError(f"night plan {path!r} must be a mapping, got {type(doc).__name__}")
+    doc = load_yaml_mapping(path, "night plan", PlanError)
     _unknown(path, "plan", doc, _TOP_KEYS)
     for key in ("site", "night", "fields"):
         if key not in doc:
