@@ -9,11 +9,14 @@ import argparse
 import importlib
 import json
 import os
+import signal
 import sys
+import threading
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 
 from fps_msgs_py import configure_ros_environment
 
@@ -57,9 +60,19 @@ def build_nodes(names, params=None, params_dir=None, context=None):
 
 
 def main(args=None):
+    """Run the chosen nodes on one executor until SIGINT / SIGTERM.
+
+    rclpy's own signal handlers are off here: with many nodes on one executor a signal landing
+    inside ``take_message`` raised a RuntimeError at shutdown (exit 1, seen once in a night run).
+    The handlers below only set an event; the loop exits between callbacks (at most 0.1 s late)
+    and everything is torn down in order — the verified pattern B of the project's ROS notes.
+    """
     args = sys.argv if args is None else args
     configure_ros_environment()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     user = rclpy.utilities.remove_ros_args(args)[1:]
     p = argparse.ArgumentParser(prog="fps-compose", description=__doc__.splitlines()[0])
     p.add_argument("nodes", nargs="*", help=f"nodes to run (default all): {' '.join(NODE_NAMES)}")
@@ -75,12 +88,8 @@ def main(args=None):
         nodes = build_nodes(opts.nodes or NODE_NAMES, json.loads(opts.params_json), params_dir=opts.params_dir)
         for n in nodes:
             executor.add_node(n)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     finally:
         executor.shutdown()
         for n in nodes:
