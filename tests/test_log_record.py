@@ -31,26 +31,45 @@ def recorder(path, *params):
     return start("fps_coords.nodes.recorder", *args)
 
 
+def on_disk(path):
+    """(number of messages readable in ``path`` now, what was seen); -1 while nothing is readable yet."""
+    if not (os.path.exists(path) and os.path.getsize(path) > 8):
+        return -1, None
+    try:
+        seen = [m.topic for m in LogReader(path, recover=True).messages(raw=True)]
+    except Exception as exc:  # noqa: BLE001 - a file being written
+        return -1, repr(exc)
+    return len(seen), seen
+
+
 def wait_count(path, n, timeout, what):
     deadline = time.monotonic() + timeout
     got, seen = -1, None
     while time.monotonic() < deadline:
-        if os.path.exists(path) and os.path.getsize(path) > 8:
-            try:
-                seen = [m.topic for m in LogReader(path, recover=True).messages(raw=True)]
-                got = len(seen)
-            except Exception as exc:  # noqa: BLE001 - a file being written
-                got, seen = -1, repr(exc)
-            if got >= n:
-                return got
+        got, seen = on_disk(path)
+        if got >= n:
+            return got
         time.sleep(0.1)  # polling a file another process writes: nothing to wait on
     raise AssertionError(f"timed out after {timeout} s waiting for {n} {what} in {path} (got {got}: {seen})")
 
 
 def stop(proc, sig=signal.SIGINT):
+    """Signal ``proc`` and wait; a process that does not exit in 20 s is killed (never an orphan:
+    a stray recorder on a released ROS domain would answer another test's discovery)."""
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=20)
+    try:
+        out, err = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        reap(proc)
+        raise AssertionError(f"{proc.args[2:4]} did not exit within 20 s of signal {sig}; killed") from None
     return proc.returncode, err
+
+
+def reap(proc):
+    """Make sure a process started by a test is gone (SIGKILL if it still runs)."""
+    if proc.poll() is None:
+        proc.kill()
+    proc.communicate(timeout=20)
 
 
 class Publisher:
@@ -139,11 +158,15 @@ def test_record_replay_record_same_messages(recorded):
     again = str(folder / "b.mcap")
     rec = recorder(again)
     player = start("fps_coords.nodes.player", path, "--wait-subscribers", "20")
-    out, err = player.communicate(timeout=60)
-    assert player.returncode == 0, err
-    wait_count(again, len(msgs), 20, "re-recorded messages")
-    code, err = stop(rec)
-    assert code == 0, err
+    try:
+        out, err = player.communicate(timeout=60)
+        assert player.returncode == 0, err
+        wait_count(again, len(msgs), 20, "re-recorded messages")
+        code, err = stop(rec)
+        assert code == 0, err
+    finally:
+        reap(player)
+        reap(rec)
     got = list(LogReader(again).messages())
     same(got, msgs, across_topics=False)
     assert sorted(m.topic for m in got) == sorted(t for t, _ in msgs)
@@ -154,18 +177,20 @@ def test_sigkilled_recorder_leaves_readable_prefix(tmp_path):
     msgs = [m for m in sample_messages(seed=9, n=40) if m[0] == "/fps/robot/commands"]
     pub = Publisher()
     sent = []
+    rec = recorder(path, "topics:=['/fps/robot/commands']")
     try:
-        rec = recorder(path, "topics:=['/fps/robot/commands']")
         pub.spin_until(lambda: pub.pubs["/fps/robot/commands"].get_subscription_count() > 0, 20, "recorder")
         deadline = time.monotonic() + 30
         while len(sent) < len(msgs) and time.monotonic() < deadline:  # publish until 6 are on disk
             pub.publish_spaced(msgs[len(sent):len(sent) + 1], spacing=0.05)
             sent.append(msgs[len(sent)])
-            if len(sent) >= 6 and wait_count(path, 0, 1, "") >= 6:
+            if len(sent) >= 6 and on_disk(path)[0] >= 6:
                 break
+        assert on_disk(path)[0] >= 6, f"fewer than 6 messages on disk after {len(sent)} sent: {on_disk(path)}"
         rec.send_signal(signal.SIGKILL)
         rec.communicate(timeout=20)
     finally:
+        reap(rec)
         pub.close()
     from fps_coords.log import LogError
 
