@@ -129,7 +129,12 @@ class FieldNode(FPSNode):
         if self.targets is None:
             self.problem("no_targets", "boresight received but no design targets yet")
             return
-        if self.field_id is not None and int(row["field_id"]) != self.field_id:
+        if self.field_id is None:
+            # Targets without their design field: the boresight may be of another field (the
+            # pointing node's start-up parameters), and projecting would send robots astray.
+            self.problem("no_design_field", "design targets received but not yet the design field; waiting")
+            return
+        if int(row["field_id"]) != self.field_id:
             self.problem("field_mismatch", f"boresight of field {int(row['field_id'])} but the design is field "
                                            f"{self.field_id}; waiting")
             return
