@@ -69,3 +69,28 @@ def test_compare_cli_fails_on_a_tampered_log(night, tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 1, out.stdout + out.stderr
     assert "FAIL" in out.stdout.splitlines()[-1] and "robot " in out.stdout
+
+
+def test_compare_with_the_design_logged_after_the_first_boresights(night, tmp_path):
+    """The recorder may log a latched design (received on discovery) after the first boresights,
+    although the live nodes had it before them: compare replays by stamp, so it still reproduces
+    every command (replayed in log order, the first boresights had no targets and went missing)."""
+    from fps_msgs_py.topics import BORESIGHT, DESIGN_FIELD, DESIGN_TARGETS
+
+    r = LogReader(night)
+    late = str(tmp_path / "late_design.mcap")
+    w = LogWriter(late, r.metadata)
+    for t in r.topics():
+        w.add_topic(t.name, t.type)
+    msgs = list(r.messages(raw=True))
+    design = [m for m in msgs if m.topic in (DESIGN_FIELD.name, DESIGN_TARGETS.name)]
+    rest = [m for m in msgs if m.topic not in (DESIGN_FIELD.name, DESIGN_TARGETS.name)]
+    third = [k for k, m in enumerate(rest) if m.topic == BORESIGHT.name][2]
+    for m in rest[:third + 1] + design + rest[third + 1:]:  # the design after the third boresight
+        w.write(m.topic, m.message, m.log_time_ns, m.publish_time_ns)
+    w.close()
+    order = [m.topic for m in LogReader(late).messages(raw=True)]
+    assert order.index(DESIGN_TARGETS.name) > order.index(BORESIGHT.name)  # the case is really built
+    result = compare(late, 1e-9)
+    assert result.ok, result.lines()
+    assert result.max_deg <= 1e-9

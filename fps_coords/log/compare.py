@@ -78,6 +78,11 @@ def compare(path, tolerance_deg=1e-9, *, timeout_s=30.0, params=None, resend_s=1
         recorded[stamp_to_ns(m.message.header.stamp)] = joint_state_to_angles(m.message)
     inputs = [(m.topic, m.message) for m in reader.messages([DESIGN_FIELD.name, DESIGN_TARGETS.name,
                                                              GUIDER_SCALE.name, BORESIGHT.name], raw=True)]
+    # Replay in the order of the stamps, not of the log: the recorder can log a latched design
+    # (received on discovery) after the first boresights, while the live nodes had it before them.
+    # At equal stamps: the design, then the boresight, then the guider scale fitted at that time.
+    rank = {DESIGN_FIELD.name: 0, DESIGN_TARGETS.name: 0, BORESIGHT.name: 1, GUIDER_SCALE.name: 2}
+    inputs.sort(key=lambda item: ((cdr_leading_stamp_ns(item[1]) or 0), rank[item[0]]))
     site = reader.metadata.get("recording", {}).get("site", "APO")
     node_params = {n: {"use_sim_time": True, "site": site, **(params or {}).get(n, {})} for n in ("field", "robot")}
 
