@@ -19,6 +19,8 @@ import os
 import shutil
 import tempfile
 
+import pytest
+
 from fps_msgs_py.env import configure_ros_environment
 
 try:
@@ -54,3 +56,18 @@ def pytest_unconfigure(config):
     if _log_dir is not None:
         shutil.rmtree(_log_dir, ignore_errors=True)
         _log_dir = None
+
+
+@pytest.fixture
+def cases(request, record_property):
+    """Counter of the cases a fuzz property tried: ``cases()`` once per case; the count is printed
+    and recorded (``fuzz_cases`` in the JUnit properties) when the test ends."""
+    name = request.node.name
+    count = [0]
+
+    def tick():
+        count[0] += 1
+
+    yield tick
+    record_property("fuzz_cases", count[0])
+    print(f"\n[fuzz] {name}: {count[0]} cases")

@@ -35,7 +35,6 @@ FUZZ = settings(derandomize=True, max_examples=150, deadline=2000, database=None
                                        HealthCheck.function_scoped_fixture])
 FUZZ_SLOW = settings(FUZZ, max_examples=60)
 
-COUNTS = {}
 
 
 @pytest.fixture(autouse=True)
@@ -46,18 +45,6 @@ def _test_arithmetic_quiet():
     np.seterr(**old)
 
 
-@pytest.fixture
-def cases(request, record_property):
-    """Counter of cases tried by one property; printed and recorded when the test ends."""
-    name = request.node.name
-    COUNTS[name] = 0
-
-    def tick():
-        COUNTS[name] += 1
-
-    yield tick
-    record_property("fuzz_cases", COUNTS[name])
-    print(f"\n[fuzz] {name}: {COUNTS[name]} cases")
 
 
 # ------------------------------------------------------------------------ strategies

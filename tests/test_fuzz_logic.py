@@ -32,20 +32,8 @@ BORESIGHT = PointingLogic("APO").compute(field_id=1, ra=FIELD["ra"], dec=FIELD["
 FIELD_LOGIC = FieldLogic(APO)
 ROBOT_LOGIC = RobotLogic(APO, collisions=default_collision_model(APO))
 MODEL = default_collision_model(APO)
-COUNTS = {}
 
 
-@pytest.fixture
-def cases(request, record_property):
-    name = request.node.name
-    COUNTS[name] = 0
-
-    def tick():
-        COUNTS[name] += 1
-
-    yield tick
-    record_property("fuzz_cases", COUNTS[name])
-    print(f"\n[fuzz] {name}: {COUNTS[name]} cases")
 
 
 def strict(fn, *args, **kw):
