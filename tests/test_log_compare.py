@@ -94,3 +94,29 @@ def test_compare_with_the_design_logged_after_the_first_boresights(night, tmp_pa
     result = compare(late, 1e-9)
     assert result.ok, result.lines()
     assert result.max_deg <= 1e-9
+
+
+def test_compare_replays_the_last_of_two_boresights_with_one_stamp(night, tmp_path):
+    """On a field change the pointing node can publish a second boresight with the stamp of the
+    previous one (its clock has not moved); the live nodes answer the last. A log with a field-0
+    boresight logged just before a field-1 one of the same stamp still compares clean."""
+    from fps_msgs_py.topics import BORESIGHT
+
+    r = LogReader(night)
+    dup = str(tmp_path / "same_stamp.mcap")
+    w = LogWriter(dup, r.metadata)
+    for t in r.topics():
+        w.add_topic(t.name, t.type)
+    done = False
+    for m in r.messages():
+        if m.topic == BORESIGHT.name and not done and int(BORESIGHT.from_msg(m.message)[0]["field_id"]) == 1:
+            rows = BORESIGHT.from_msg(m.message).copy()
+            rows["field_id"] = 0
+            other = BORESIGHT.to_msg(rows, m.message.header.stamp)
+            w.write(m.topic, serialize_message(other), m.log_time_ns - 1, m.publish_time_ns)
+            done = True
+        w.write(m.topic, serialize_message(m.message), m.log_time_ns, m.publish_time_ns)
+    w.close()
+    assert done
+    result = compare(dup, 1e-9)
+    assert result.ok, result.lines()

@@ -83,6 +83,11 @@ def compare(path, tolerance_deg=1e-9, *, timeout_s=30.0, params=None, resend_s=1
     # At equal stamps: the design, then the boresight, then the guider scale fitted at that time.
     rank = {DESIGN_FIELD.name: 0, DESIGN_TARGETS.name: 0, BORESIGHT.name: 1, GUIDER_SCALE.name: 2}
     inputs.sort(key=lambda item: ((cdr_leading_stamp_ns(item[1]) or 0), rank[item[0]]))
+    # Two boresights can share a stamp (the pointing node publishes at once on a field change,
+    # before its clock has moved): the live nodes answered the last one, so replay only that.
+    last_of = {cdr_leading_stamp_ns(d): k for k, (t, d) in enumerate(inputs) if t == BORESIGHT.name}
+    inputs = [(t, d) for k, (t, d) in enumerate(inputs)
+              if t != BORESIGHT.name or last_of[cdr_leading_stamp_ns(d)] == k]
     site = reader.metadata.get("recording", {}).get("site", "APO")
     node_params = {n: {"use_sim_time": True, "site": site, **(params or {}).get(n, {})} for n in ("field", "robot")}
 
