@@ -158,5 +158,9 @@ def run(node_class, args=None):
             raise
     finally:
         if node is not None:
-            node.destroy_node()
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001 - the same shutdown race, met while tearing down
+                if rclpy.ok():
+                    raise
         rclpy.try_shutdown()
