@@ -16,6 +16,7 @@ import math
 import time
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 
 from fps_msgs_py import MessageError
 from fps_msgs_py.diagnostics import flags_status
@@ -47,8 +48,8 @@ class FieldNode(FPSNode):
         self.last_ns = None
         self.pending = None  # (row, t, previous stamp, wall deadline) of a boresight waiting for the guider
         self.prev_stamp = None  # stamp of the boresight before the current one
-        # The deadline itself is wall time (time.monotonic); a scale arriving also ends the wait.
-        self.create_timer(0.05, self._check_pending)
+        # A steady (wall) clock: on sim time in lockstep the ROS clock stands still while we wait.
+        self.create_timer(0.05, self._check_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.pub = self.create_publisher(WOK_TARGETS.msg_type, WOK_TARGETS.name, WOK_TARGETS.qos)
         self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field_id, DESIGN_FIELD.qos)
         self.create_subscription(DESIGN_TARGETS.msg_type, DESIGN_TARGETS.name, self.on_targets, DESIGN_TARGETS.qos)
