@@ -50,7 +50,8 @@ FIELD, TARGETS, _ = design_columns(default_design_file())
 
 def row_at(t):
     return PointingLogic("APO").compute(field_id=FIELD["field_id"], ra=FIELD["ra"], dec=FIELD["dec"],
-                                        position_angle=FIELD["position_angle"], time_ns=t)
+                                        position_angle=FIELD["position_angle"], time_ns=t,
+                                        design_id=FIELD["design_id"])
 
 
 def median_time(fn, n=20):
@@ -71,7 +72,7 @@ def big_targets(n, seed=1):
     return dict(catalog_id=np.arange(n, dtype=np.int64), ra=ra, dec=dec, pmra=np.zeros(n), pmdec=np.zeros(n),
                 parallax=np.zeros(n), epoch=np.full(n, 2016.0), fiber_type=np.zeros(n, np.uint8),
                 positioner_id=np.full(n, -1, np.int32), priority=np.zeros(n, np.int32),
-                magnitude=np.full(n, 17.0, np.float32))
+                magnitude=np.full(n, 17.0, np.float32), design_id=np.full(n, FIELD["design_id"], np.int32))
 
 
 def library():

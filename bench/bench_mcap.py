@@ -102,7 +102,7 @@ def night(tmp, n):
     cmds = [serialize_message(angles_to_joint_state(ids, rng.uniform(0, 360, 500), rng.uniform(0, 180, 500), 0))
             for _ in range(20)]
     row = dict(field_id=[1], ra=[35.0], dec=[20.0], position_angle=[12.0], alt=[60.0], az=[100.0],
-               parallactic_angle=[1.0], hour_angle=[0.0], flags=[0])
+               parallactic_angle=[1.0], hour_angle=[0.0], flags=[0], design_id=[1])
     t0 = 1_797_000_000_000_000_000
     bs = serialize_message(BORESIGHT.to_msg(row, t0))
     t = time.perf_counter()

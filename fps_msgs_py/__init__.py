@@ -52,6 +52,7 @@ _LAZY = {
     "TOPICS": "topics",
     "RECORD_TOPICS": "topics",
     "LATCHED": "topics",
+    "LATCHED_HISTORY": "topics",
     "STREAM": "topics",
     "CLOCK": "topics",
 }

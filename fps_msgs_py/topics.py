@@ -56,6 +56,15 @@ LATCHED = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+#: Latched with history: every sample of a state that changes every cycle (the guider scale) is
+#: kept for a late joiner and none is overwritten before delivery (keep-last-1 can lose one).
+LATCHED_HISTORY = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 STREAM = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
@@ -177,6 +186,9 @@ def _dec(doc="declination, ICRS"):
 
 _CATALOG_ID = Column("catalog_id", "i8", NONE, "catalogue id (SDSS catalogid), exact int64; -1 = none")
 _FIELD_ID = Column("field_id", "i4", NONE, "field id of the design this row belongs to")
+#: Design identity (contract v2): every record of a design-dependent topic carries the design it
+#: belongs to; a consumer never combines rows of two designs.
+_DESIGN_ID = Column("design_id", "i4", NONE, "design id this row belongs to (-1: no design yet)")
 _PMRA = Column("pmra", "f8", MAS_PER_YR, "proper motion in right ascension, times cos(dec); 0 if unknown")
 _PMDEC = Column("pmdec", "f8", MAS_PER_YR, "proper motion in declination; 0 if unknown")
 _PARALLAX = Column("parallax", "f8", MAS, "parallax; 0 if unknown")
@@ -219,6 +231,7 @@ TARGETS_SCHEMA = RecordSchema(
         _POSITIONER_ID,
         Column("priority", "i4", NONE, "design priority, passed through unchanged"),
         Column("magnitude", "f4", MAG, "magnitude used in the design (band as in the design); NaN if unknown"),
+        _DESIGN_ID,
     ),
     doc="One science, sky or standard target of the design and the fibre it is assigned to.",
 )
@@ -234,6 +247,7 @@ GUIDE_STARS_SCHEMA = RecordSchema(
         _EPOCH,
         Column("magnitude", "f4", MAG, "guide-band magnitude (Gaia G); NaN if unknown"),
         _GFA_ID,
+        _DESIGN_ID,
     ),
     doc="One guide star of the design and the camera expected to see it.",
 )
@@ -249,6 +263,7 @@ BORESIGHT_SCHEMA = RecordSchema(
         Column("parallactic_angle", "f8", DEG, "parallactic angle of the boresight"),
         Column("hour_angle", "f8", DEG, "local apparent hour angle, positive west, in [-180, 180)"),
         Column("flags", "u4", NONE, "fps_msgs_py.flags.BoresightFlags"),
+        _DESIGN_ID,
     ),
     doc="Where the telescope points at the stamp time (header frame 'observed'; ra/dec are ICRS).",
     single_row=True,
@@ -265,8 +280,12 @@ WOK_TARGETS_SCHEMA = RecordSchema(
         Column("y_wok", "f8", MM, "wok y"),
         Column("z_wok", "f8", MM, "wok z (along the wok axis, on the curved focal surface)"),
         Column("flags", "u4", NONE, "fps_msgs_py.flags.WokTargetFlags"),
+        _DESIGN_ID,
+        Column("scale", "f8", ONE, "lineage: focal -> wok scale factor the projection used"),
+        Column("scale_stamp_ns", "i8", NONE,
+               "lineage: header stamp (exposure time, Unix ns) of the guider scale in force; 0 = none (site default)"),
     ),
-    doc="One design target projected into the wok at the stamp time.",
+    doc="One design target projected into the wok at the stamp time (the stamp is the boresight's: lineage).",
 )
 
 ROBOT_STATUS_SCHEMA = RecordSchema(
@@ -278,6 +297,7 @@ ROBOT_STATUS_SCHEMA = RecordSchema(
         Column("catalog_id", "i8", NONE, "catalogue id of the target it serves; -1 = none"),
         Column("fiber_type", "u1", NONE, "FiberType of the fibre placed on the target"),
         Column("flags", "u4", NONE, "fps_msgs_py.flags.RobotFlags"),
+        _DESIGN_ID,
     ),
     doc="One robot: the arm angles it is commanded to and why.",
 )
@@ -289,6 +309,7 @@ GUIDER_EXPECTED_SCHEMA = RecordSchema(
         _X_PIX,
         _Y_PIX,
         Column("magnitude", "f4", MAG, "guide-band magnitude (Gaia G)"),
+        _DESIGN_ID,
     ),
     doc="One guide star where it should appear on its camera at the stamp time.",
 )
@@ -300,6 +321,7 @@ GUIDER_CENTROIDS_SCHEMA = RecordSchema(
         _X_PIX,
         _Y_PIX,
         Column("flux", "f8", ADU, "background-subtracted flux of the detection"),
+        _DESIGN_ID,
     ),
     doc="One star detected on a guide camera (measured or simulated).",
 )
@@ -315,6 +337,8 @@ GUIDER_SCALE_SCHEMA = RecordSchema(
         Column("n_stars", "i4", NONE, "number of stars in the fit"),
         Column("accepted", "u1", NONE, "1 if the fit entered the scale history, 0 if rejected"),
         Column("applied_scale", "f8", ONE, "scale factor in use after filtering (history mean, clipped)"),
+        _DESIGN_ID,
+        Column("exposure_ns", "i8", NONE, "lineage: stamp (Unix ns) of the centroids this fit is from; 0 = start-up row"),
     ),
     doc="The guider's scale/rotation/offset fit and the scale factor applied to the focal-plane model.",
     single_row=True,
@@ -411,9 +435,9 @@ GUIDER_CENTROIDS = RecordTopic(
 GUIDER_SCALE = RecordTopic(
     name="/fps/guider/scale",
     msg_type=PointCloud2,
-    qos=LATCHED,
+    qos=LATCHED_HISTORY,
     frame_id=FRAME_WOK,
-    doc="Latest scale fit and applied scale (one row). Stamp: mid-exposure time of the fit.",
+    doc="Scale fit of one exposure and the applied scale (one row; latched, last 100 kept). Stamp: mid-exposure time of the fit.",
     schema=GUIDER_SCALE_SCHEMA,
 )
 DIAGNOSTICS = Topic(

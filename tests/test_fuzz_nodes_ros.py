@@ -46,9 +46,10 @@ FIELD_ROW = {k: [v] for k, v in FIELD.items()}
 CASES = {}
 
 
-def boresight_row(t, field_id=None):
+def boresight_row(t, field_id=None, design_id=None):
     return PointingLogic("APO").compute(field_id=FIELD["field_id"] if field_id is None else field_id, ra=FIELD["ra"],
-                                        dec=FIELD["dec"], position_angle=FIELD["position_angle"], time_ns=t)
+                                        dec=FIELD["dec"], position_angle=FIELD["position_angle"], time_ns=t,
+                                        design_id=FIELD["design_id"] if design_id is None else design_id)
 
 
 def boresight_msg(t, **kw):
@@ -248,7 +249,7 @@ def test_robot_node_fuzzed_wok_targets(env):
     feed_bad(env, robot, WOK_TARGETS, [("stale", WOK_TARGETS.to_msg(wok, T0 - k * S)) for k in (1, 5, 3600)],
              lambda k: ["stale_wok_targets"], [ROBOT_COMMANDS], "test_robot_node_fuzzed_wok_targets")
     assert len(env.got[ROBOT_COMMANDS.name]) == 1
-    assert len(logged(robot, "older than")) == 1
+    assert len(logged(robot, "not after the last one used")) == 1
 
     # duplicated robots, unknown robots, NaN rows: commanded, reported
     dup = {k: np.array(v).copy() for k, v in wok.items()}
@@ -275,12 +276,13 @@ def test_robot_node_fuzzed_wok_targets(env):
 
     # garbage bytes in a valid layout: no crash, nothing non-finite commanded
     n = len(env.got[ROBOT_COMMANDS.name])
-    for _, m in garbage(good, rng):
-        m.header.stamp = WOK_TARGETS.to_msg(wok, T0 + 3 * S).header.stamp
+    for k, (_, m) in enumerate(garbage(good, rng)):
+        m.header.stamp = WOK_TARGETS.to_msg(wok, T0 + (3 + k) * S).header.stamp  # one update each
         pub.publish(m)
         CASES["test_robot_node_fuzzed_wok_targets"] += 1
-    env.spin_until(lambda: len(env.got[ROBOT_STATUS.name]) >= n + 4 or env.diag_count("robot: kinematics") > 0, 10.0,
-                   "status for the garbage tables")
+    # random design_id columns mix designs: refused (a diagnostic) like garbage the kinematics refuse
+    env.spin_until(lambda: len(env.got[ROBOT_STATUS.name]) >= n + 4 or env.diag_count("robot: kinematics") > 0
+                   or env.diag_count("robot: mixed_designs") > 0, 10.0, "status for the garbage tables")
     for m in env.got[ROBOT_COMMANDS.name][n:]:
         assert np.isfinite(np.asarray(m.position)).all()
 
@@ -299,11 +301,10 @@ def test_field_node_fuzzed_inputs(env):
     name = "test_field_node_fuzzed_inputs"
     field = env.add(FieldNode(context=env.ctx))
     env.sub(WOK_TARGETS)
-    env.wait_subscribed(DESIGN_FIELD, DESIGN_TARGETS, BORESIGHT, GUIDER_SCALE)
+    env.wait_subscribed(DESIGN_TARGETS, BORESIGHT, GUIDER_SCALE)  # the boresight names the design: no field topic
     rng = random.Random(SEED + 1)
-    env.pub(DESIGN_FIELD).publish(DESIGN_FIELD.to_msg(FIELD_ROW, 1))
     env.pub(DESIGN_TARGETS).publish(DESIGN_TARGETS.to_msg(TARGETS, 1))
-    env.spin_until(lambda: field.targets is not None and field.field_id is not None, 10.0, "the design")
+    env.spin_until(lambda: field.targets is not None, 10.0, "the design")
     env.pub(BORESIGHT).publish(boresight_msg(T0))
     env.spin_until(lambda: len(env.got[WOK_TARGETS.name]) == 1, 10.0, "first wok targets")
     out = lambda: env.got[WOK_TARGETS.name]  # noqa: E731
@@ -319,27 +320,26 @@ def test_field_node_fuzzed_inputs(env):
                  lambda k: ["bad_boresight"], [WOK_TARGETS], name)
     assert len(out()) == 1
     feed_bad(env, field, BORESIGHT, [("stale", boresight_msg(T0 - S))], lambda k: ["stale_boresight"], [WOK_TARGETS], name)
-    # a boresight of another field (e.g. the other site's design): waits, does not project
-    feed_bad(env, field, BORESIGHT, [("other field", boresight_msg(T0 + S, field_id=FIELD["field_id"] + 1))],
-             lambda k: ["field_mismatch"], [WOK_TARGETS], name)
+    # a boresight of another design (whose targets never came): waits, does not project
+    feed_bad(env, field, BORESIGHT, [("other design", boresight_msg(T0 + S, design_id=FIELD["design_id"] + 1))],
+             lambda k: ["no_targets"], [WOK_TARGETS], name)
     assert len(out()) == 1
 
     good_t = DESIGN_TARGETS.to_msg(TARGETS, 2)
     feed_bad(env, field, DESIGN_TARGETS, malformations(good_t, rng, False), lambda k: ["bad_targets"], [WOK_TARGETS], name)
     good_s = GUIDER_SCALE.to_msg(dict(field_id=[1], scale=[1.0], rotation=[0.0], offset_x=[0.0], offset_y=[0.0],
-                                      rms=[0.0], n_stars=[10], accepted=[1], applied_scale=[1.0001]), T0)
+                                      rms=[0.0], n_stars=[10], accepted=[1], applied_scale=[1.0001],
+                                      design_id=[FIELD["design_id"]], exposure_ns=[T0]), T0)
     feed_bad(env, field, GUIDER_SCALE, malformations(good_s, rng, True), lambda k: ["bad_scale"], [WOK_TARGETS], name)
     for v in (np.nan, 0.5, 2.0, -1.0, np.inf):
         bad_s = GUIDER_SCALE.to_msg(dict(field_id=[1], scale=[1.0], rotation=[0.0], offset_x=[0.0], offset_y=[0.0],
-                                         rms=[0.0], n_stars=[10], accepted=[1], applied_scale=[v]), T0)
+                                         rms=[0.0], n_stars=[10], accepted=[1], applied_scale=[v],
+                                         design_id=[FIELD["design_id"]], exposure_ns=[T0]), T0)
         feed_bad(env, field, GUIDER_SCALE, [(f"scale {v}", bad_s)], lambda k: ["bad_scale"], [WOK_TARGETS], name)
     # logged once; every occurrence is on /diagnostics with the field and the value
     assert len(logged(field, "ignored guider scale")) == 1
     assert any(st.name == "field: bad_scale" and "applied_scale nan" in st.message
                for m in env.got[DIAGNOSTICS.name] for st in m.status)
-    bad_f = copy(DESIGN_FIELD.to_msg(FIELD_ROW, 3))
-    bad_f.header.frame_id = "wok"
-    feed_bad(env, field, DESIGN_FIELD, [("frame_id", bad_f)], lambda k: ["bad_field"], [WOK_TARGETS], name)
     assert len(out()) == 1, "a bad input changed the output"
 
     # the last good state stands: the next good boresight gives exactly the library's wok positions
@@ -351,8 +351,11 @@ def test_field_node_fuzzed_inputs(env):
     assert np.array_equal(got["flags"], ref["flags"])
 
     # an empty design is a design: empty wok targets, no crash
+    # (new targets are projected at the next boresight, never re-projected at the last one: contract v2)
     env.pub(DESIGN_TARGETS).publish(DESIGN_TARGETS.to_msg({k: np.asarray(v)[:0] for k, v in TARGETS.items()}, 4))
     CASES[name] += 1
+    env.spin_until(lambda: field.targets is not None and len(field.targets["ra"]) == 0, 10.0, "the empty design")
+    env.pub(BORESIGHT).publish(boresight_msg(T0 + 3 * S, design_id=FIELD["design_id"] + 5))  # the empty design's id
     env.spin_until(lambda: len(out()) == 3, 10.0, "wok targets of the empty design")
     assert len(WOK_TARGETS.from_msg(out()[-1])) == 0
     # NaN rows in the design: flagged, not dropped
@@ -361,6 +364,8 @@ def test_field_node_fuzzed_inputs(env):
     t2["dec"][1] = np.inf
     env.pub(DESIGN_TARGETS).publish(DESIGN_TARGETS.to_msg(t2, 5))
     CASES[name] += 1
+    env.spin_until(lambda: field.targets is not None and len(field.targets["ra"]) > 0, 10.0, "the NaN design")
+    env.pub(BORESIGHT).publish(boresight_msg(T0 + 4 * S))
     env.spin_until(lambda: len(out()) == 4, 10.0, "wok targets of the NaN design")
     w = WOK_TARGETS.from_msg(out()[-1])
     assert w["flags"][0] and w["flags"][1]
@@ -399,7 +404,7 @@ def test_guider_node_fuzzed_inputs(env):
              [GUIDER_EXPECTED], name)
     cent = GUIDER_CENTROIDS.to_msg(dict(gfa_id=GUIDE["gfa_id"], catalog_id=GUIDE["catalog_id"],
                                         x_pix=np.full(len(GUIDE["ra"]), 1000.0), y_pix=np.full(len(GUIDE["ra"]), 1000.0),
-                                        flux=np.ones(len(GUIDE["ra"]))), T0)
+                                        flux=np.ones(len(GUIDE["ra"])), design_id=GUIDE["design_id"]), T0)
     feed_bad(env, g, GUIDER_CENTROIDS, malformations(cent, rng, False), lambda k: ["bad_centroids"], [GUIDER_EXPECTED],
              name)
     feed_bad(env, g, DESIGN_GUIDE_STARS, malformations(DESIGN_GUIDE_STARS.to_msg(GUIDE, 2), rng, False),

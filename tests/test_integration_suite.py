@@ -197,7 +197,8 @@ def test_malformed_input_reported_and_last_state_kept(suite):
     pub = probe.node.create_publisher(BORESIGHT.msg_type, BORESIGHT.name, BORESIGHT.qos)
     probe.spin_until(lambda: pub.get_subscription_count() >= 3, 10.0, "boresight subscribers")
     bad = dict(field_id=[doc["field_id"]], ra=[doc["ra"]], dec=[doc["dec"]], position_angle=[doc["position_angle"]],
-               alt=[math.nan], az=[0.0], parallactic_angle=[0.0], hour_angle=[0.0], flags=[0])
+               alt=[math.nan], az=[0.0], parallactic_angle=[0.0], hour_angle=[0.0], flags=[0],
+               design_id=[doc["design_id"]])
     pub.publish(BORESIGHT.to_msg(bad, probe.sim_ns()))
     probe.spin_until(lambda: any(st.name == "field: bad_boresight" for m in probe.msgs[DIAGNOSTICS.name]
                                  for st in m.status), 10.0, "the field node's bad_boresight diagnostic")

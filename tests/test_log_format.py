@@ -47,7 +47,8 @@ def sample_messages(seed=1, n=3):
     for i in range(n):
         t = T0 + i * 200_000_000
         row = dict(field_id=[7], ra=[35.0], dec=[20.0], position_angle=[12.0], alt=[60 + rng.random()],
-                   az=[100 * rng.random()], parallactic_angle=[rng.random()], hour_angle=[-rng.random()], flags=[0])
+                   az=[100 * rng.random()], parallactic_angle=[rng.random()], hour_angle=[-rng.random()], flags=[0],
+                   design_id=[70])
         out.append((BORESIGHT.name, BORESIGHT.to_msg(row, t)))
         ids = np.arange(1, 501, dtype=np.int32)
         out.append((ROBOT_COMMANDS.name, angles_to_joint_state(ids, rng.uniform(0, 360, 500), rng.uniform(0, 180, 500), t)))

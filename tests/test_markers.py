@@ -90,7 +90,8 @@ def test_node_publishes_markers_live(inst):
         n = len(st["positioner_id"])
         wok = dict(field_id=st["field_id"], catalog_id=st["catalog_id"], positioner_id=st["positioner_id"],
                    fiber_type=st["fiber_type"], priority=np.zeros(n, np.int32), x_wok=g.fibre[:, 0],
-                   y_wok=g.fibre[:, 1], z_wok=np.zeros(n), flags=np.zeros(n, np.uint32))
+                   y_wok=g.fibre[:, 1], z_wok=np.zeros(n), flags=np.zeros(n, np.uint32),
+                   design_id=np.full(n, 1, np.int32), scale=np.ones(n), scale_stamp_ns=np.zeros(n, np.int64))
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and (pub_s.get_subscription_count() == 0 or pub_w.get_subscription_count() == 0
                                                or probe.count_publishers(MARKERS.name) == 0):

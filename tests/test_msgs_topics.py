@@ -25,23 +25,25 @@ STAMP_NS = 1_797_000_000_123_456_789  # 2026-12-13, an arbitrary ns-precise time
 EXPECTED = {
     "/fps/design/field": ("field_id design_id site_code ra dec position_angle jd_start", "LATCHED", "icrs"),
     "/fps/design/targets": (
-        "catalog_id ra dec pmra pmdec parallax epoch fiber_type positioner_id priority magnitude",
+        "catalog_id ra dec pmra pmdec parallax epoch fiber_type positioner_id priority magnitude design_id",
         "LATCHED",
         "icrs",
     ),
-    "/fps/design/guide_stars": ("catalog_id ra dec pmra pmdec parallax epoch magnitude gfa_id", "LATCHED", "icrs"),
+    "/fps/design/guide_stars": ("catalog_id ra dec pmra pmdec parallax epoch magnitude gfa_id design_id", "LATCHED", "icrs"),
     "/fps/boresight": (
-        "field_id ra dec position_angle alt az parallactic_angle hour_angle flags",
+        "field_id ra dec position_angle alt az parallactic_angle hour_angle flags design_id",
         "LATCHED",
         "observed",
     ),
-    "/fps/field/wok_targets": ("field_id catalog_id positioner_id fiber_type priority x_wok y_wok z_wok flags", "STREAM", "wok"),
-    "/fps/robot/status": ("field_id positioner_id alpha beta catalog_id fiber_type flags", "STREAM", "wok"),
-    "/fps/guider/expected": ("gfa_id catalog_id x_pix y_pix magnitude", "STREAM", "gfa"),
-    "/fps/guider/centroids": ("gfa_id catalog_id x_pix y_pix flux", "STREAM", "gfa"),
+    "/fps/field/wok_targets": (
+        "field_id catalog_id positioner_id fiber_type priority x_wok y_wok z_wok flags design_id scale scale_stamp_ns",
+        "STREAM", "wok"),
+    "/fps/robot/status": ("field_id positioner_id alpha beta catalog_id fiber_type flags design_id", "STREAM", "wok"),
+    "/fps/guider/expected": ("gfa_id catalog_id x_pix y_pix magnitude design_id", "STREAM", "gfa"),
+    "/fps/guider/centroids": ("gfa_id catalog_id x_pix y_pix flux design_id", "STREAM", "gfa"),
     "/fps/guider/scale": (
-        "field_id scale rotation offset_x offset_y rms n_stars accepted applied_scale",
-        "LATCHED",
+        "field_id scale rotation offset_x offset_y rms n_stars accepted applied_scale design_id exposure_ns",
+        "LATCHED_HISTORY",
         "wok",
     ),
     "/fps/sim/truth": ("scale rotation offset_x offset_y temperature", "STREAM", "wok"),
@@ -239,6 +241,7 @@ class TestBuildingRecords:
             positioner_id=np.arange(n),
             priority=1,
             magnitude=np.linspace(10, 12, n),
+            design_id=7,
         )
         cols.update(override)
         return cols

@@ -174,7 +174,8 @@ def _conflicting_wok(inst, t):
     wok = dict(field_id=np.ones(n, np.int32), catalog_id=np.arange(100, 100 + n, dtype=np.int64),
                positioner_id=r.positioner_id[rows].astype(np.int32), fiber_type=np.zeros(n, np.uint8),
                priority=np.array(prio, np.int32), x_wok=pts[:, 0], y_wok=pts[:, 1], z_wok=np.zeros(n),
-               flags=np.zeros(n, np.uint32))
+               flags=np.zeros(n, np.uint32), design_id=np.ones(n, np.int32), scale=np.ones(n),
+               scale_stamp_ns=np.zeros(n, np.int64))
     return wok, np.array(rows), np.array(prio)
 
 

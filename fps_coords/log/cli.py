@@ -2,10 +2,13 @@
 
     fps-log inspect night.mcap [--json]
     fps-log export night.mcap /fps/robot/commands -o cmds.csv
-    fps-log compare night.mcap [--tolerance 1e-9] [--all-robots]
+    fps-log compare night.mcap [--tolerance 1e-9] [--all-robots] [--live]
+    fps-log audit night.mcap [--lockstep | --free-running]
 
-Exit status: 0 on success (compare: within the tolerance), 1 when compare finds larger
-differences or missing commands, 2 for a damaged or unreadable log.
+compare recomputes every recorded command from the log's inputs with the nodes' own logic
+classes (``--live``: through freshly started field and robot node processes); audit checks the
+lineage of the whole log (contract v2). Exit status: 0 on success, 1 when compare finds larger
+differences or missing commands or audit finds a violation, 2 for a damaged or unreadable log.
 """
 
 import argparse
@@ -30,6 +33,13 @@ def main(argv=None):
     c.add_argument("log")
     c.add_argument("--tolerance", type=float, default=1e-9, help="deg (default 1e-9)")
     c.add_argument("--all-robots", action="store_true", help="print every robot, not only those out of tolerance")
+    c.add_argument("--live", action="store_true", help="through live field and robot node processes (slow)")
+    u = sub.add_parser("audit", help="check the lineage of every record (design identity, one command per update)")
+    u.add_argument("log")
+    g = u.add_mutually_exclusive_group()
+    g.add_argument("--lockstep", dest="lockstep", action="store_true", default=None,
+                   help="judge as a lockstep run (default: from the recording metadata)")
+    g.add_argument("--free-running", dest="lockstep", action="store_false")
     opts = p.parse_args(argv)
     try:
         if opts.command == "inspect":
@@ -45,6 +55,18 @@ def main(argv=None):
             n = export_csv(opts.log, opts.topic, sys.stdout if opts.output == "-" else opts.output)
             print(f"fps-log: {n} rows", file=sys.stderr)
             return 0
+        if opts.command == "audit":
+            from .audit import audit
+
+            result = audit(opts.log, opts.lockstep)
+            print("\n".join(result.lines()))
+            return 0 if result.ok else 1
+        if not opts.live:
+            from .compare import compare_offline
+
+            result = compare_offline(opts.log, opts.tolerance)
+            print("\n".join(result.lines(opts.all_robots)))
+            return 0 if result.ok else 1
         from fps_msgs_py import configure_ros_environment
 
         from .compare import compare

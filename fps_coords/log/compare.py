@@ -23,6 +23,8 @@ class CompareResult:
     n_commands: int  # recorded commands compared
     missing: list  # stamps (ns) with no recomputed command
     tolerance_deg: float
+    wok_um: float = 0.0  # largest recomputed - recorded wok position, um (offline mode)
+    tolerance_um: float = math.inf
 
     @property
     def max_deg(self):
@@ -34,7 +36,8 @@ class CompareResult:
 
     @property
     def ok(self):
-        return self.n_commands > 0 and not self.missing and self.max_deg <= self.tolerance_deg
+        return (self.n_commands > 0 and not self.missing and self.max_deg <= self.tolerance_deg
+                and self.wok_um <= self.tolerance_um)
 
     def lines(self, all_robots=False):
         out = []
@@ -43,6 +46,8 @@ class CompareResult:
         out.extend(f"robot {r}: {d:.3e} deg" for r, d in rows)
         if self.missing:
             out.append(f"missing: no recomputed command for {len(self.missing)} stamps (first {self.missing[0]} ns)")
+        if math.isfinite(self.tolerance_um):
+            out.append(f"wok positions: largest difference {self.wok_um:.3e} um (tolerance {self.tolerance_um:g} um)")
         out.append(f"{'OK' if self.ok else 'FAIL'}: {self.n_commands} recorded commands of {len(self.per_robot)} robots; "
                    f"largest difference {self.max_deg:.3e} deg (robot {self.worst_robot}), tolerance "
                    f"{self.tolerance_deg:g} deg")
@@ -53,8 +58,102 @@ def _wrap(d):
     return (d + 180.0) % 360.0 - 180.0
 
 
+def node_parameters(name, params_dir=None):
+    """``ros__parameters`` of ``config/nodes/<name>.yaml`` (what the launcher gives the node)."""
+    import os
+
+    from ..config import load_yaml_mapping
+    from launch_scripts.launch_suite import default_params_dir
+
+    path = os.path.join(params_dir or default_params_dir(), f"{name}.yaml")
+    if not os.path.exists(path):
+        return {}
+    doc = load_yaml_mapping(path, what="node parameters")
+    out = {}
+    for section in doc.values():
+        if isinstance(section, dict):
+            out.update(section.get("ros__parameters", {}) or {})
+    return out
+
+
+def compare_offline(path, tolerance_deg=1e-9, *, params=None, tolerance_um=1e-6):
+    """Recompute every recorded command of ``path`` with the nodes' own logic classes, straight
+    from the log (no processes): for each command stamp, the boresight of that stamp, the design
+    targets of the boresight's design and the guider scale the wok table names (lineage) go through
+    :class:`~fps_coords.nodes.logic.FieldLogic` and the robot node's :func:`robot_logic`
+    (``config/nodes/robot.yaml`` + ``params``). The recomputed wok positions must equal the
+    recorded ones within ``tolerance_um`` and the angles within ``tolerance_deg``. That the scale
+    named was the one in force is the audit's job (``fps-log audit``)."""
+    import numpy as np
+
+    from fps_msgs_py.joints import joint_state_to_angles
+    from fps_msgs_py.stamps import stamp_to_ns
+    from fps_msgs_py.topics import BORESIGHT, DESIGN_TARGETS, ROBOT_COMMANDS, WOK_TARGETS
+
+    from ..instrument import Instrument
+    from ..nodes.logic import FieldLogic, robot_logic
+
+    reader = LogReader(path)
+    try:
+        names = {t.name: t.count for t in reader.topics()}
+        for needed in (BORESIGHT.name, ROBOT_COMMANDS.name, DESIGN_TARGETS.name, WOK_TARGETS.name):
+            if not names.get(needed):
+                raise LogError(f"the log has no {needed} messages to compare with", path=reader.path)
+        site = reader.metadata.get("recording", {}).get("site", "APO")
+        targets, bores, lineage, recorded = {}, {}, {}, {}
+        for m in reader.messages([DESIGN_TARGETS.name, BORESIGHT.name, WOK_TARGETS.name, ROBOT_COMMANDS.name]):
+            t = stamp_to_ns(m.message.header.stamp)
+            if m.topic == DESIGN_TARGETS.name:
+                rows = DESIGN_TARGETS.from_msg(m.message)
+                if len(rows):
+                    targets[int(rows["design_id"][0])] = {n: rows[n] for n in rows.dtype.names}
+            elif m.topic == BORESIGHT.name:
+                bores[t] = BORESIGHT.from_msg(m.message)[0]
+            elif m.topic == WOK_TARGETS.name:
+                rows = WOK_TARGETS.from_msg(m.message)
+                lineage.setdefault(t, rows)
+            else:
+                recorded.setdefault(t, joint_state_to_angles(m.message))
+    finally:
+        reader.close()
+    inst = Instrument(site)
+    field = FieldLogic(inst)
+    robot, _ = robot_logic(inst, {**node_parameters("robot"), **(params or {}).get("robot", {})})
+    per_robot, missing, n, wok_um = {}, [], 0, 0.0
+    for t in sorted(recorded):
+        n += 1
+        row, w = bores.get(t), lineage.get(t)
+        if row is None or w is None or (len(w) and int(w["design_id"][0]) not in targets):
+            missing.append(t)
+            continue
+        if len(w):
+            d = int(w["design_id"][0])
+            cols = field.compute(targets[d], row, t, float(w["scale"][0]), scale_stamp_ns=int(w["scale_stamp_ns"][0]))
+            ok = np.isfinite(w["x_wok"])
+            same = np.array_equal(np.isfinite(cols["x_wok"]), ok)
+            diff = np.hypot(cols["x_wok"][ok] - w["x_wok"][ok], cols["y_wok"][ok] - w["y_wok"][ok]) * 1e3 \
+                if same else np.array([math.inf])
+            wok_um = max(wok_um, float(diff.max(initial=0.0)))
+        else:
+            cols = {k: w[k] for k in w.dtype.names}
+        status, _ = robot.compute(cols)
+        ids0, a0, b0 = recorded[t]
+        # through radians and back, as the command travels (JointState), so equal means 0.0
+        a1, b1 = np.degrees(np.radians(status["alpha"])), np.degrees(np.radians(status["beta"]))
+        pos = {int(i): k for k, i in enumerate(status["positioner_id"])}
+        for k, i in enumerate(ids0.tolist()):
+            j = pos.get(int(i))
+            d = math.inf if j is None else max(abs(_wrap(a1[j] - a0[k])), abs(b1[j] - b0[k]))
+            if np.isnan(d):
+                d = 0.0 if (np.isnan(a0[k]) and np.isnan(a1[j])) else math.inf
+            per_robot[int(i)] = max(per_robot.get(int(i), 0.0), float(d))
+    res = CompareResult(per_robot, n, missing, tolerance_deg)
+    res.wok_um, res.tolerance_um = wok_um, tolerance_um
+    return res
+
+
 def compare(path, tolerance_deg=1e-9, *, timeout_s=30.0, params=None, resend_s=1.0):
-    """Replay ``path``'s inputs into fresh field + robot nodes; returns a :class:`CompareResult`.
+    """``--live``: replay ``path``'s inputs into fresh field + robot nodes; returns a :class:`CompareResult`.
     ``params``: {node: {name: value}} overrides for the launched nodes."""
     import numpy as np
     import rclpy

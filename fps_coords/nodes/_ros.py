@@ -4,6 +4,7 @@ reported once (log) and as /diagnostics, and the Jazzy-safe ``main``."""
 import math
 import sys
 
+import numpy as np
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
@@ -79,6 +80,50 @@ class FPSNode(Node):
                                  "metrology folder ('' = the site's shipped one)", read_only=True)
         return Instrument(site, metrology=metrology or None)
 
+    def declare_freshness(self, watched=()):
+        """Contract v2 freshness: ``max_input_age_s`` (node clock; an input older than this is not
+        acted on; 0 = off) and ``watchdog_s`` (a WARN diagnostic when one of the ``watched`` inputs
+        has not come for this long, node clock; 0 = off). A clock that jumps backwards calls
+        :meth:`on_clock_reset` (override it to reset ordering state)."""
+        from rclpy.clock import JumpThreshold
+        from rclpy.duration import Duration
+
+        from .logic import Watchdog
+
+        self.declare("max_input_age_s", 0.0, non_negative, "oldest input acted on, s of node clock (0 = off)")
+        self.declare("watchdog_s", 0.0, non_negative, "warn when an expected input stops for this long, s (0 = off)")
+        self.watchdogs = {w: Watchdog(w, self.param("watchdog_s")) for w in watched}
+        if self.watchdogs:
+            self.create_timer(1.0, self._check_watchdogs)
+        self._jump = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
+            post_callback=self._on_jump)
+
+    def feed(self, what):
+        w = getattr(self, "watchdogs", {}).get(what)
+        if w is not None:
+            w.feed(self.now_ns())
+            self.resolve(f"watchdog_{what.replace(' ', '_')}")
+
+    def _check_watchdogs(self):
+        now = self.now_ns()
+        for what, w in self.watchdogs.items():
+            w.timeout_s = self.param("watchdog_s")
+            msg = w.check(now)
+            if msg is not None:
+                self.problem(f"watchdog_{what.replace(' ', '_')}", msg)
+
+    def _on_jump(self, jump):
+        from rclpy.clock import ClockChange
+
+        if jump.delta.nanoseconds < 0 or jump.clock_change in (ClockChange.ROS_TIME_ACTIVATED,
+                                                               ClockChange.ROS_TIME_DEACTIVATED):
+            self.get_logger().info(f"clock jumped by {jump.delta.nanoseconds / 1e9:.3f} s: ordering state reset")
+            self.on_clock_reset()
+
+    def on_clock_reset(self):
+        """Called when the node clock jumps backwards or changes source; nodes reset their order here."""
+
     def param(self, name):
         return self.get_parameter(name).value
 
@@ -131,8 +176,25 @@ class FPSNode(Node):
         from fps_msgs_py.topics import DESIGN_GUIDE_STARS
 
         rows = self.decode(DESIGN_GUIDE_STARS, msg, "bad_guide_stars", "guide stars")
-        if rows is not None:
-            self.stars = {n: rows[n] for n in rows.dtype.names}
+        if rows is None:
+            return
+        designs = np.unique(rows["design_id"])
+        if len(designs) > 1:
+            self.problem("bad_guide_stars", f"ignored guide stars: rows of designs {designs.tolist()}")
+            return
+        self.stars = {n: rows[n] for n in rows.dtype.names}
+        by = getattr(self, "guide_stars", None)
+        if by is None:
+            by = self.guide_stars = {}
+        d = int(designs[0]) if len(designs) else -1
+        by.pop(d, None)
+        by[d] = self.stars
+        while len(by) > 4:
+            by.pop(next(iter(by)))
+
+    def stars_of(self, design_id):
+        """Guide stars of design ``design_id`` (None if they have not arrived): joined by identity."""
+        return getattr(self, "guide_stars", {}).get(int(design_id))
 
     def publish_status(self, status, stamp_ns=None):
         stamp = self.now_ns() if stamp_ns is None else stamp_ns

@@ -68,7 +68,12 @@ class CameraNode(FPSNode):
             row = BORESIGHT.from_msg(msg)[0]
             check_boresight_row(row)
             t = header_ns(msg)
-            cols = self.model.centroids(self.field.observation(row, t, self.model.scale_at(t)), self.stars, t)
+            stars = self.stars_of(row["design_id"])
+            if stars is None:
+                self.problem("no_guide_stars", f"boresight of design {int(row['design_id'])} but not its guide stars")
+                return
+            self.resolve("no_guide_stars")
+            cols = self.model.centroids(self.field.observation(row, t, self.model.scale_at(t)), stars, t)
         except (MessageError, FPSError) as exc:
             self.problem("bad_boresight", f"ignored boresight: {exc}")
             return

@@ -82,9 +82,11 @@ class GuiderNode(FPSNode):
         self.boresights[t] = row
         while len(self.boresights) > _KEEP:
             self.boresights.popitem(last=False)
-        if self.stars is None:
-            self.problem("no_guide_stars", "boresight received but no guide stars yet")
+        if self.stars_of(row["design_id"]) is None:
+            self.problem("no_guide_stars", f"boresight of design {int(row['design_id'])} received but not its "
+                                           f"guide stars")
             return
+        self.resolve("no_guide_stars")
         try:
             expected, on = self.expected(row, t)
         except FPSError as exc:
@@ -96,7 +98,7 @@ class GuiderNode(FPSNode):
 
     def expected(self, row, t):
         obs = self.field.observation(row, t, self.model.applied_scale)
-        return expected_guide_pixels(self.field.inst, obs, self.stars)
+        return expected_guide_pixels(self.field.inst, obs, self.stars_of(row["design_id"]))
 
     def on_centroids(self, msg):
         rows = self.decode(GUIDER_CENTROIDS, msg, "bad_centroids", "centroids")
@@ -107,7 +109,7 @@ class GuiderNode(FPSNode):
             self.problem("stale_centroids", f"ignored centroids stamped {t} ns, not after {self.last_ns} ns")
             return
         cols = {n: rows[n] for n in rows.dtype.names}
-        if t not in self.boresights or self.stars is None:
+        if t not in self.boresights or self.stars_of(self.boresights[t]["design_id"]) is None:
             self.pending[t] = cols  # the boresight of this exposure has not arrived yet
             while len(self.pending) > 4:
                 self.pending.popitem(last=False)
@@ -115,6 +117,12 @@ class GuiderNode(FPSNode):
         self.fit(cols, t)
 
     def fit(self, cols, t):
+        design = int(self.boresights[t]["design_id"])
+        other = sorted(set(np.asarray(cols["design_id"]).tolist()) - {design})
+        if other:
+            self.problem("design_mismatch", f"ignored centroids stamped {t} ns: design {other} but the boresight's "
+                                            f"is {design}")
+            return
         try:
             expected, on = self.expected(self.boresights[t], t)
             ie, im = match_by_catalog_id({k: v[on] for k, v in expected.items()}, cols)
@@ -132,10 +140,15 @@ class GuiderNode(FPSNode):
                          stamp_ns=t)
         else:
             self.resolve("fit_rejected")
-        self.publish_scale(out, t)
+        self.publish_scale(out, t, design=design, field_id=int(self.boresights[t]["field_id"]))
 
-    def publish_scale(self, out, t):
-        self.scale_pub.publish(GUIDER_SCALE.to_msg({"field_id": [self.field_id], **{k: [v] for k, v in out.items()}}, t))
+    def publish_scale(self, out, t, design=-1, field_id=None):
+        """Lineage: the row names the exposure (``exposure_ns`` = the centroids' stamp; 0 for the
+        start-up row) and the design whose guide stars were fitted."""
+        fid = self.field_id if field_id is None else field_id
+        self.scale_pub.publish(GUIDER_SCALE.to_msg({"field_id": [fid], **{k: [v] for k, v in out.items()},
+                                                    "design_id": [int(design)],
+                                                    "exposure_ns": [int(t) if design >= 0 else 0]}, t))
 
 
 def main(args=None):

@@ -7,14 +7,16 @@ Record arrays use the column names of :mod:`fps_msgs_py.topics` (degrees, mm,
 pixels); times are integer nanoseconds since the Unix epoch (ROS time, UTC).
 """
 
+import bisect
 import math
+import time
 
 import numpy as np
 
 from fps_msgs_py.flags import BoresightFlags, FiberType, RobotFlags, WokTargetFlags
 
 from .._arrays import quiet
-from ..errors import InputError
+from ..errors import FPSError, InputError
 from ..instrument import Instrument
 from ..sites import get_site
 from ..sky import Boresight, boresight
@@ -53,6 +55,9 @@ def design_columns(path):
                                      "positioner_id", "priority", "magnitude")}
     tcols["fiber_type"] = fiber
     gcols = {n: guide[n] for n in guide.dtype.names}
+    # Design identity (contract v2): every row says which design it belongs to.
+    tcols["design_id"] = np.full(len(targets), field["design_id"], np.int32)
+    gcols["design_id"] = np.full(len(guide), field["design_id"], np.int32)
     return field, tcols, gcols
 
 
@@ -69,7 +74,7 @@ class PointingLogic:
         self.site = get_site(site)
         self.altitude_limit = self.site.altitude_limit if altitude_limit is None else float(altitude_limit)
 
-    def compute(self, *, field_id, ra, dec, position_angle, time_ns):
+    def compute(self, *, field_id, ra, dec, position_angle, time_ns, design_id=-1):
         b = boresight(ra, dec, site=self.site, time=unix_ns_to_jd(time_ns))
         flags = BoresightFlags(0)
         if not b.alt >= self.altitude_limit:
@@ -78,7 +83,13 @@ class PointingLogic:
             flags |= BoresightFlags.BELOW_HORIZON | BoresightFlags.BELOW_ALT_LIMIT
         return dict(field_id=int(field_id), ra=float(ra), dec=float(dec), position_angle=float(position_angle),
                     alt=b.alt, az=b.az, parallactic_angle=b.parallactic_angle,
-                    hour_angle=float(wrap180(b.hour_angle)), flags=int(flags))
+                    hour_angle=float(wrap180(b.hour_angle)), flags=int(flags), design_id=int(design_id))
+
+
+def _names(row):
+    """Column names of a record row (numpy structured row) or mapping."""
+    names = getattr(getattr(row, "dtype", None), "names", None)
+    return names if names is not None else tuple(row)
 
 
 def boresight_from_row(row):
@@ -114,7 +125,17 @@ class FieldLogic:
         return self.inst.observation(ra=float(r["ra"]), dec=float(r["dec"]), position_angle=float(r["position_angle"]),
                                      time=unix_ns_to_jd(time_ns), scale=scale, boresight=boresight_from_row(r))
 
-    def compute(self, targets, boresight_row, time_ns, scale=None):
+    def compute(self, targets, boresight_row, time_ns, scale=None, scale_stamp_ns=0):
+        """Lineage: the output's ``design_id`` is the boresight's (which must be the targets'),
+        ``scale`` the scale used (the site's when ``scale`` is None) and ``scale_stamp_ns`` the
+        stamp of the guider scale it came from (0: none)."""
+        design = int(boresight_row["design_id"]) if "design_id" in _names(boresight_row) else -1
+        tdesign = np.unique(np.asarray(targets["design_id"])) if "design_id" in targets else np.zeros(0)
+        if design < 0 and len(tdesign) == 1:  # a boresight that names no design (library use): the targets'
+            design = int(tdesign[0])
+        if len(tdesign) and np.any(tdesign != design):
+            raise InputError(f"targets of design {sorted(set(np.asarray(targets['design_id']).tolist()))} "
+                             f"cannot be projected at a boresight of design {design}")
         obs = self.observation(boresight_row, time_ns, scale)
         n = len(targets["ra"])
         fiber = np.array([FIBER_NAMES.get(int(f), "boss") for f in targets["fiber_type"]]) if n else "boss"
@@ -135,7 +156,8 @@ class FieldLogic:
                     x_wok=np.array(x, float).reshape(n),
                     y_wok=np.array(y, float).reshape(n),
                     # The library's wok frame is planar (x, y); z is not modelled yet.
-                    z_wok=np.zeros(n), flags=flags)
+                    z_wok=np.zeros(n), flags=flags, design_id=np.full(n, design, np.int32),
+                    scale=np.full(n, float(obs.scale)), scale_stamp_ns=np.full(n, int(scale_stamp_ns), np.int64))
 
 
 # --------------------------------------------------------------------------- robots
@@ -174,6 +196,7 @@ class RobotLogic:
         fiber_type = np.zeros(n, np.uint8)
         flags = np.full(n, int(RobotFlags.UNASSIGNED_PARKED), np.uint32)
         field_id = int(wok["field_id"][0]) if len(wok["field_id"]) else -1
+        design_id = int(wok["design_id"][0]) if "design_id" in wok and len(wok["design_id"]) else -1
 
         pid = np.asarray(wok["positioner_id"], np.int64)
         index = {int(p): k for k, p in enumerate(ids)}
@@ -209,8 +232,35 @@ class RobotLogic:
             clean = bool(res.clean)
             lost = res.describe(self.inst.robots) if res.lost.any() or not res.clean else []
         status = dict(field_id=np.full(n, field_id, np.int32), positioner_id=ids, alpha=alpha, beta=beta,
-                      catalog_id=catalog, fiber_type=fiber_type, flags=np.asarray(flags, np.uint32))
+                      catalog_id=catalog, fiber_type=fiber_type, flags=np.asarray(flags, np.uint32),
+                      design_id=np.full(n, design_id, np.int32))
         return status, dict(unknown=unknown, duplicate=duplicate, clean=clean, collisions=lost)
+
+
+#: The robot node's parameters and defaults (config/nodes/robot.yaml overrides them).
+ROBOT_DEFAULTS = dict(park_alpha=0.0, park_beta=180.0, collision_mode="resolve", collision_buffer=2.0,
+                      buffer_override_ids=[0], buffer_override_values=[0.0], fiducial_buffer=1.5, gfa_buffer=2.0,
+                      gfa_edge_distance=51.8, gfa_half_length=56.5)
+
+
+def robot_logic(inst, params=None):
+    """(RobotLogic, unknown override ids) configured as the robot node is by ``params`` (missing keys:
+    :data:`ROBOT_DEFAULTS`): the one place that turns those parameters into a collision model."""
+    from ..collision import CollisionModel
+
+    p = {**ROBOT_DEFAULTS, **(params or {})}
+    logic = RobotLogic(inst, p["park_alpha"], p["park_beta"], collision_mode=p["collision_mode"])
+    if p["collision_mode"] == "off":
+        return logic, []
+    overrides = {int(i): float(v) for i, v in zip(p["buffer_override_ids"], p["buffer_override_values"]) if int(i) > 0}
+    known = set(int(q) for q in logic.inst.robots.positioner_id)
+    unknown = sorted(set(overrides) - known)
+    overrides = {i: v for i, v in overrides.items() if i in known}
+    logic.collisions = CollisionModel(
+        logic.inst.metrology, buffer=p["collision_buffer"], buffers=overrides or None,
+        fiducial_buffer=p["fiducial_buffer"], gfa_buffer=p["gfa_buffer"], gfa_edge_distance=p["gfa_edge_distance"],
+        gfa_half_length=p["gfa_half_length"], fallback_alpha=p["park_alpha"], fallback_beta=p["park_beta"])
+    return logic, unknown
 
 
 # --------------------------------------------------------------------------- guider
@@ -224,7 +274,15 @@ def expected_guide_pixels(inst, observation, stars):
                             epoch=stars["epoch"])
     return dict(gfa_id=gfa.astype(np.int32), catalog_id=np.asarray(stars["catalog_id"], np.int64),
                 x_pix=np.asarray(x, float), y_pix=np.asarray(y, float),
-                magnitude=np.asarray(stars["magnitude"], np.float32)), np.asarray(ok, bool)
+                magnitude=np.asarray(stars["magnitude"], np.float32), design_id=_design_of(stars, len(gfa))), \
+        np.asarray(ok, bool)
+
+
+def _design_of(rows, n):
+    """The ``design_id`` column of ``rows`` (-1 where it has none), as int32 of length ``n``."""
+    if "design_id" in rows:
+        return np.asarray(rows["design_id"], np.int32).reshape(n)
+    return np.full(n, -1, np.int32)
 
 
 def match_by_catalog_id(expected, measured):
@@ -391,9 +449,253 @@ class CameraModel:
         mag = np.asarray(stars["magnitude"], float)
         flux = 10.0 ** (-0.4 * (mag - 25.0))
         return dict(gfa_id=gfa[keep].astype(np.int32), catalog_id=np.asarray(stars["catalog_id"], np.int64)[keep],
-                    x_pix=px[keep], y_pix=py[keep], flux=np.where(np.isfinite(flux), flux, 0.0)[keep])
+                    x_pix=px[keep], y_pix=py[keep], flux=np.where(np.isfinite(flux), flux, 0.0)[keep],
+                    design_id=_design_of(stars, len(gfa))[keep])
 
 
-__all__ = ["CameraModel", "FieldLogic", "GuiderModel", "PointingLogic", "RobotLogic", "boresight_from_row",
+__all__ = ["CameraModel", "FieldJoin", "FieldLogic", "InputGate", "StampSequencer", "GuiderModel", "PointingLogic", "RobotLogic", "boresight_from_row",
            "check_boresight_row", "design_columns", "expected_guide_pixels", "fit_similarity",
            "match_by_catalog_id", "similarity_transform", "wrap180", "jd_to_unix_ns"]
+
+
+# --------------------------------------------------------------------------- joins and freshness (contract v2)
+
+
+class InputGate:
+    """Order and freshness of one input stream, by header stamp (ns).
+
+    * Order: a stamp not after the last accepted one is refused (``strict``: one output per
+      stamp; otherwise only older stamps are refused). The reason: a re-delivered or
+      overtaken input must not produce a second output for an update already answered.
+    * Freshness: with ``max_age_s`` > 0, an input stamped more than ``max_age_s`` before the
+      node clock ``now_ns`` is not acted on (a restarted node's latched input, a table delivered
+      late after a link outage). A clock reading <= 0 (sim time before the first ``/clock``)
+      cannot age anything: the age is not checked then.
+    * :meth:`reset`: a clock that jumped backwards (``fps-replay --clock --loop``, a restarted
+      simulation) starts the order again instead of refusing everything as stale.
+    """
+
+    def __init__(self, what, max_age_s=0.0, strict=True):
+        self.what = what
+        self.max_age_s = float(max_age_s)
+        self.strict = bool(strict)
+        self.last_ns = None
+
+    def refuse(self, t, now_ns):
+        """None if input stamped ``t`` may be acted on, else (problem key, message)."""
+        t = int(t)
+        if self.last_ns is not None and (t <= self.last_ns if self.strict else t < self.last_ns):
+            return (f"stale_{self.what}", f"ignored {self.what.replace('_', ' ')} stamped {t} ns: not after the last "
+                                          f"one used ({self.last_ns} ns)")
+        if self.max_age_s > 0 and now_ns is not None and now_ns > 0 and (now_ns - t) > self.max_age_s * NS:
+            return (f"old_{self.what}", f"ignored {self.what.replace('_', ' ')} stamped {t} ns: "
+                                        f"{(now_ns - t) / NS:.3f} s old, beyond max_input_age_s {self.max_age_s:g} s")
+        return None
+
+    def accept(self, t):
+        self.last_ns = int(t)
+
+    def reset(self):
+        self.last_ns = None
+
+
+class StampSequencer:
+    """Strictly increasing output stamps from a clock that may stand still (contract v2: one
+    boresight per stamp). ``next(now_ns)`` is ``now_ns`` when the clock moved on; when it has not
+    (a field change published at the same clock reading as the last tick) the stamp is 1 ns after
+    the last one -- and the values are computed for that stamp, so the record stays true. A clock
+    more than ``jump_ns`` behind the last stamp jumped backwards: the sequence starts again."""
+
+    def __init__(self, jump_ns=1_000_000):
+        self.last_ns = None
+        self.jump_ns = int(jump_ns)
+
+    def next(self, now_ns):
+        now_ns = int(now_ns)
+        if self.last_ns is not None and self.last_ns - self.jump_ns < now_ns <= self.last_ns:
+            now_ns = self.last_ns + 1
+        self.last_ns = now_ns
+        return now_ns
+
+
+EMPTY_DESIGN = -2  #: key of a design that has no targets (its id cannot travel on zero rows)
+
+
+class FieldJoin:
+    """The field node's joins, by identity (contract v2); no rclpy.
+
+    * **Design.** Targets are kept per ``design_id`` (the last ``keep_designs`` designs). A
+      boresight names its design and is projected only with that design's targets; if they have
+      not arrived yet it waits for them. A field change is therefore atomic: a new design's targets
+      are never projected at an old boresight, nor old targets at a new one. A boresight of no
+      design (``design_id`` < 0: the pointing node before any design) is not projected.
+    * **Scale in force** at boresight ``t``: the newest guider scale stamped strictly before ``t``
+      (the site default when there is none); its value and stamp travel with the output (lineage
+      columns ``scale``, ``scale_stamp_ns``). The one remaining ordering rule, and its reason: the
+      guider answers boresight ``p`` with a scale stamped ``p``, on another topic than the
+      boresights, so the boresight after ``p`` can arrive before that scale. When the guider has
+      been answering every boresight (the one before ``p`` was answered), boresight ``t`` waits up to
+      ``wait_s`` (wall seconds) for the scale of ``p``; then the output depends on the stamps only.
+      The scale is a property of the telescope, not of a design: it carries over a field change.
+    * **Order and age** of boresights: :class:`InputGate` (``max_age_s``).
+
+    Every method returns a list of events: ``("publish", t, columns)``, ``("problem", key,
+    message)`` or ``("resolve", key)``.
+    """
+
+    def __init__(self, logic, *, wait_s=1.0, max_age_s=0.0, keep_designs=4, keep_scales=256):
+        self.logic = logic
+        self.wait_s = float(wait_s)
+        self.gate = InputGate("boresight", max_age_s)
+        self.keep_designs, self.keep_scales = int(keep_designs), int(keep_scales)
+        self.targets = {}  # design_id -> target columns, insertion order = arrival
+        self.scales = []  # (stamp ns, applied scale), sorted, bounded
+        self.pending = None  # dict(row, t, design, prev, deadline, waits_for)
+        self.last_seen = None  # stamp of the last boresight received (answered or pending)
+        self.before_last = None
+
+    # -- inputs
+    def add_targets(self, cols):
+        ids = np.unique(np.asarray(cols["design_id"], np.int64))
+        if len(ids) > 1:
+            raise InputError(f"design targets mix designs {ids.tolist()}: refused")
+        # A design without targets has no rows to carry its id: kept as EMPTY_DESIGN, and a boresight of
+        # a design whose targets have not come gets the empty table when the newest targets were empty
+        # (zero rows cannot mix two designs).
+        d = int(ids[0]) if len(ids) else EMPTY_DESIGN
+        self.targets.pop(d, None)
+        self.targets[d] = cols
+        while len(self.targets) > self.keep_designs:
+            self.targets.pop(next(iter(self.targets)))
+        out = []
+        p = self.pending
+        if p is not None and p["waits_for"] == "targets" and (p["design"] == d or d == EMPTY_DESIGN):
+            out += self._release(None)
+        return out
+
+    def add_scale(self, stamp, value, wall_now=None):
+        bisect_insort(self.scales, (int(stamp), float(value)))
+        del self.scales[:-self.keep_scales]
+        p = self.pending
+        if p is not None and p["waits_for"] == "scale" and self._scale_arrived(p["prev"]):
+            return self._release(None)
+        return []
+
+    def add_boresight(self, row, t, now_ns=None, wall_now=None):
+        t = int(t)
+        bad = self.gate.refuse(t, now_ns)
+        if bad is not None:
+            return [("problem", *bad)]
+        out = [("resolve", "stale_boresight"), ("resolve", "old_boresight")]
+        if self.pending is not None:  # a newer boresight: the waiting one goes now (scale) or never (targets)
+            if self.pending["waits_for"] == "scale":
+                out += self._release(None, late=True)
+            else:
+                out.append(("problem", "superseded", f"boresight {self.pending['t']} ns of design "
+                                                     f"{self.pending['design']} superseded before its targets came"))
+                self.pending = None
+        d = int(row["design_id"])
+        prev, before = self.last_seen, self.before_last
+        self.before_last, self.last_seen = prev, t
+        if d < 0:
+            return out + [("problem", "no_design", "boresight of no design (design_id -1): not projected")]
+        self.gate.accept(t)
+        wall_now = time.monotonic() if wall_now is None else wall_now
+        p = dict(row=row, t=t, design=d, prev=prev, deadline=wall_now + self.wait_s, waits_for=None)
+        if self._targets_of(d) is None:
+            p["waits_for"] = "targets"
+            self.pending = p
+            return out + [("problem", "no_targets", f"boresight {t} ns of design {d}: its targets have not "
+                                                    f"arrived; waiting")]
+        if self._must_wait(prev, before):
+            p["waits_for"] = "scale"
+            self.pending = p
+            return out
+        self.pending = p
+        return out + self._release(None)
+
+    def poll(self, wall_now=None):
+        """Release a boresight whose scale wait is over (call periodically)."""
+        p = self.pending
+        if p is None or p["waits_for"] != "scale":
+            return []
+        wall_now = time.monotonic() if wall_now is None else wall_now
+        if self._scale_arrived(p["prev"]):
+            return self._release(None)
+        if wall_now >= p["deadline"]:
+            return self._release(None, late=True)
+        return []
+
+    def reset(self):
+        """The clock jumped backwards: forget the order (targets and scales stay)."""
+        self.gate.reset()
+        self.pending = None
+        self.last_seen = self.before_last = None
+        self.scales = []
+
+    # -- rules
+    def _targets_of(self, design):
+        if design in self.targets:
+            return self.targets[design]
+        if self.targets and next(reversed(self.targets)) == EMPTY_DESIGN:
+            return self.targets[EMPTY_DESIGN]
+        return None
+
+    def _scale_arrived(self, prev):
+        return prev is not None and bool(self.scales) and self.scales[-1][0] >= prev
+
+    def _must_wait(self, prev, before):
+        newest = self.scales[-1][0] if self.scales else None
+        return (self.wait_s > 0 and newest is not None and prev is not None and before is not None
+                and before <= newest < prev)
+
+    def scale_for(self, t):
+        """(stamp, value) of the newest guider scale stamped strictly before ``t``; (0, None) if none."""
+        k = bisect.bisect_left(self.scales, (int(t), -math.inf))
+        return self.scales[k - 1] if k else (0, None)
+
+    def _release(self, _unused, late=False):
+        p, self.pending = self.pending, None
+        out = []
+        if late:
+            out.append(("problem", "scale_late", f"no guider scale for the boresight stamped {p['prev']} ns within "
+                                                 f"{self.wait_s:g} s; using the newest one"))
+        stamp, value = self.scale_for(p["t"])
+        try:
+            cols = self.logic.compute(self._targets_of(p["design"]), p["row"], p["t"], value, scale_stamp_ns=stamp)
+        except FPSError as exc:
+            return out + [("problem", "projection", f"cannot project the targets: {exc}")]
+        return out + [("resolve", "no_targets"), ("publish", p["t"], cols)]
+
+
+def bisect_insort(lst, item):
+    bisect.insort(lst, item)
+
+
+class Watchdog:
+    """Says when an expected input stops: ``check(now_ns)`` is a message once more than
+    ``timeout_s`` (node clock) have passed since the last :meth:`feed` (or since the first check,
+    if it never came), None otherwise; ``timeout_s`` 0 disables it."""
+
+    def __init__(self, what, timeout_s):
+        self.what, self.timeout_s = what, float(timeout_s)
+        self.last_ns = None
+        self.since_ns = None
+
+    def feed(self, now_ns):
+        self.last_ns = int(now_ns)
+
+    def check(self, now_ns):
+        if self.timeout_s <= 0 or now_ns <= 0:
+            return None
+        ref = self.last_ns if self.last_ns is not None else self.since_ns
+        if ref is None:
+            self.since_ns = int(now_ns)
+            return None
+        if now_ns < ref:  # the clock went backwards: start watching again
+            self.last_ns, self.since_ns = None, int(now_ns)
+            return None
+        quiet = (now_ns - ref) / NS
+        if quiet > self.timeout_s:
+            return f"no {self.what} for {quiet:.1f} s (watchdog_s {self.timeout_s:g})"
+        return None

@@ -4,7 +4,9 @@ Parameters: ``site`` ("APO"/"LCO"), ``field_id``, ``ra``, ``dec``, ``position_an
 field until a design field arrives), ``rate_hz`` (publication rate, ROS clock: sim time works
 with ``use_sim_time``), ``altitude_limit`` (deg; default the site's). Subscribes the latched
 design field: a new field is published at once. Publishes BORESIGHT (latched) stamped with the
-clock time it is computed for; nothing while the clock reads 0 (sim time not started).
+clock time it is computed for, naming the design it points for (``design_id``; -1 for the
+parameter field); one boresight per stamp (a field change at the clock reading of the last tick
+is computed for 1 ns later); nothing while the clock reads 0 (sim time not started).
 """
 
 import math
@@ -15,7 +17,7 @@ from fps_msgs_py.topics import BORESIGHT, DESIGN_FIELD
 from ..errors import FPSError
 from ..sites import get_site
 from ._ros import FPSNode, finite, positive, run, site_ok
-from .logic import PointingLogic
+from .logic import PointingLogic, StampSequencer
 
 
 class PointingNode(FPSNode):
@@ -30,7 +32,8 @@ class PointingNode(FPSNode):
         self.declare("altitude_limit", get_site(site).altitude_limit, lambda v: finite(v) and -90 <= v <= 90,
                      "lowest altitude observed, deg")
         self.field = dict(field_id=self.param("field_id"), ra=self.param("ra"), dec=self.param("dec"),
-                          position_angle=self.param("position_angle"))
+                          position_angle=self.param("position_angle"), design_id=-1)
+        self.stamps = StampSequencer()
         self.pub = self.create_publisher(BORESIGHT.msg_type, BORESIGHT.name, BORESIGHT.qos)
         self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field, DESIGN_FIELD.qos)
         self.timer = self.create_timer(1.0 / self.param("rate_hz"), self.tick)
@@ -44,13 +47,14 @@ class PointingNode(FPSNode):
             self.timer = self.create_timer(1.0 / self.param("rate_hz"), self.tick)
         if names & {"field_id", "ra", "dec", "position_angle"}:
             self.field = {k: self.param(k) for k in ("field_id", "ra", "dec", "position_angle")}
+            self.field["design_id"] = -1  # the parameter field is no design
             self.tick()
 
     def on_field(self, msg):
         try:
             row = DESIGN_FIELD.from_msg(msg)[0]
             field = dict(field_id=int(row["field_id"]), ra=float(row["ra"]), dec=float(row["dec"]),
-                         position_angle=float(row["position_angle"]))
+                         position_angle=float(row["position_angle"]), design_id=int(row["design_id"]))
             if not (math.isfinite(field["ra"]) and -90 <= field["dec"] <= 90 and math.isfinite(field["position_angle"])):
                 raise MessageError(f"field ra/dec/position_angle out of range: {field}")
         except MessageError as exc:
@@ -58,14 +62,17 @@ class PointingNode(FPSNode):
             return
         self.resolve("bad_field")
         self.field = field
-        self.get_logger().info(f"field {field['field_id']}: ra {field['ra']} dec {field['dec']} "
+        self.get_logger().info(f"field {field['field_id']} (design {field['design_id']}): ra {field['ra']} dec {field['dec']} "
                                f"pa {field['position_angle']}")
         self.tick()
 
     def tick(self):
-        t = self.now_ns()
-        if t <= 0:
+        now = self.now_ns()
+        if now <= 0:
             return  # sim time not started yet
+        # One boresight per stamp: a field change at the clock reading of the last tick is stamped
+        # (and computed for) 1 ns later.
+        t = self.stamps.next(now)
         try:
             row = PointingLogic(self.param("site"), self.param("altitude_limit")).compute(time_ns=t, **self.field)
         except FPSError as exc:

@@ -23,10 +23,9 @@ from fps_msgs_py.flags import RobotFlags
 from fps_msgs_py.joints import angles_to_joint_state
 from fps_msgs_py.topics import ROBOT_COMMANDS, ROBOT_STATUS, WOK_TARGETS
 
-from ..collision import CollisionModel
 from ..errors import FPSError
 from ._ros import FPSNode, finite, header_ns, run
-from .logic import RobotLogic
+from .logic import ROBOT_DEFAULTS, InputGate, RobotLogic, robot_logic
 
 
 class RobotNode(FPSNode):
@@ -45,49 +44,47 @@ class RobotNode(FPSNode):
         self.declare("gfa_buffer", 2.0, lambda v: finite(v) and 0 <= v <= 10, "GFA housing buffer, mm")
         self.declare("gfa_edge_distance", 51.8, lambda v: finite(v) and v > 0, "GFA housing edge, mm from chip centre")
         self.declare("gfa_half_length", 56.5, lambda v: finite(v) and v > 0, "GFA housing half length, mm")
+        self.declare_freshness(watched=("wok targets",))
         self.inst = inst
+        self.gate = InputGate("wok_targets", self.param("max_input_age_s"))
         self.logic = RobotLogic(self.inst, self.param("park_alpha"), self.param("park_beta"))
         self._configure_collisions()
         self.add_post_set_parameters_callback(self._after_set)
-        self.last_ns = None
         self.commands_pub = self.create_publisher(ROBOT_COMMANDS.msg_type, ROBOT_COMMANDS.name, ROBOT_COMMANDS.qos)
         self.status_pub = self.create_publisher(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, ROBOT_STATUS.qos)
         self.create_subscription(WOK_TARGETS.msg_type, WOK_TARGETS.name, self.on_wok, WOK_TARGETS.qos)
 
     def _configure_collisions(self):
-        mode = self.param("collision_mode")
-        if mode == "off":
-            self.logic.collisions = None
-            return
-        ids = [int(i) for i in self.param("buffer_override_ids")]
-        vals = [float(v) for v in self.param("buffer_override_values")]
-        overrides = {i: v for i, v in zip(ids, vals) if i > 0}
-        unknown = sorted(set(overrides) - set(int(p) for p in self.inst.robots.positioner_id))
+        logic, unknown = robot_logic(self.inst, {k: self.param(k) for k in ROBOT_DEFAULTS})
         if unknown:
             self.problem("buffer_overrides", f"buffer overrides for unknown robots {unknown} ignored", Level.WARN)
-            overrides = {i: v for i, v in overrides.items() if i not in unknown}
-        self.logic.collisions = CollisionModel(
-            self.inst.metrology, buffer=self.param("collision_buffer"), buffers=overrides or None,
-            fiducial_buffer=self.param("fiducial_buffer"), gfa_buffer=self.param("gfa_buffer"),
-            gfa_edge_distance=self.param("gfa_edge_distance"), gfa_half_length=self.param("gfa_half_length"),
-            fallback_alpha=self.param("park_alpha"), fallback_beta=self.param("park_beta"))
-        self.logic.collision_mode = mode
+        self.logic.collisions, self.logic.collision_mode = logic.collisions, logic.collision_mode
 
     def on_wok(self, msg):
         rows = self.decode(WOK_TARGETS, msg, "bad_wok_targets", "wok targets")
         if rows is None:
             return
         t = header_ns(msg)
-        if self.last_ns is not None and t < self.last_ns:
-            self.problem("stale_wok_targets", f"ignored wok targets stamped {t} ns, older than {self.last_ns} ns")
+        self.feed("wok targets")
+        # One command per update (contract v2): a wok table not after the last one answered, or older
+        # than max_input_age_s by the node clock (e.g. delivered late after a link outage), is not acted on.
+        bad = self.gate.refuse(t, self.now_ns())
+        if bad is not None:
+            self.problem(*bad)
             return
         self.resolve("stale_wok_targets")
+        self.resolve("old_wok_targets")
+        designs = np.unique(rows["design_id"])
+        if len(designs) > 1:
+            self.problem("mixed_designs", f"ignored wok targets stamped {t} ns: rows of designs {designs.tolist()}",
+                         Level.ERROR)
+            return
         try:
             status, problems = self.logic.compute({n: rows[n] for n in rows.dtype.names})
         except FPSError as exc:
             self.problem("kinematics", f"cannot compute the arm angles: {exc}", Level.ERROR)
             return
-        self.last_ns = t
+        self.gate.accept(t)
         if problems["clean"]:
             self.commands_pub.publish(angles_to_joint_state(status["positioner_id"], status["alpha"], status["beta"], t))
             self.resolve("collision")
@@ -107,7 +104,15 @@ class RobotNode(FPSNode):
                          Level.WARN, stamp_ns=t)
 
 
+    @property
+    def last_ns(self):
+        return self.gate.last_ns
+
+    def on_clock_reset(self):
+        self.gate.reset()
+
     def _after_set(self, params):
+        self.gate.max_age_s = self.param("max_input_age_s")
         self.logic.park_alpha = self.param("park_alpha")
         self.logic.park_beta = self.param("park_beta")
         self._configure_collisions()

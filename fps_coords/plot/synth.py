@@ -98,7 +98,7 @@ def write_synthetic_night(path, *, start="2026-12-14T02:00:00", hours=10.0, rate
             tk = dict(tcols)
             tk["ra"] = (np.asarray(tcols["ra"]) + dra) % 360.0
             bore = pointing.compute(field_id=fid, ra=ra, dec=fld["dec"], position_angle=fld["position_angle"],
-                                    time_ns=mid)
+                                    time_ns=mid, design_id=int(fld["design_id"]))
             wok = field_logic.compute(tk, bore, mid)
             for p in unreachable:
                 m = wok["positioner_id"] == p
@@ -112,7 +112,7 @@ def write_synthetic_night(path, *, start="2026-12-14T02:00:00", hours=10.0, rate
             meas = dict(gfa_id=expected["gfa_id"], catalog_id=expected["catalog_id"],
                         x_pix=expected["x_pix"] + rng.normal(0, 0.05, len(expected["x_pix"])),
                         y_pix=expected["y_pix"] + rng.normal(0, 0.05, len(expected["y_pix"])),
-                        flux=np.full(len(expected["x_pix"]), 1e4))
+                        flux=np.full(len(expected["x_pix"]), 1e4), design_id=expected["design_id"])
             fcols = {n: np.array([v]) for n, v in fld.items()}
             fcols["field_id"] = np.array([fid])
             fcols["ra"] = np.array([ra])
@@ -130,7 +130,7 @@ def write_synthetic_night(path, *, start="2026-12-14T02:00:00", hours=10.0, rate
             # boresight on a 60 s grid, interpolated per cycle (the pictures need minutes, not seconds)
             grid = np.arange(times[c0], times[c1 - 1] + 60 * NS, 60 * NS)
             rows = [pointing.compute(field_id=fid, ra=ra, dec=fld["dec"], position_angle=fld["position_angle"],
-                                     time_ns=int(g)) for g in grid]
+                                     time_ns=int(g), design_id=int(fld["design_id"])) for g in grid]
             cols = {n: np.array([r[n] for r in rows], float) for n in ("alt", "az", "parallactic_angle", "hour_angle")}
             brow = dict(rows[0])
             bore_blob = serialize_message(T.BORESIGHT.to_msg({n: np.array([v]) for n, v in brow.items()}, mid))
@@ -146,7 +146,8 @@ def write_synthetic_night(path, *, start="2026-12-14T02:00:00", hours=10.0, rate
                 out["applied"][0].append(t), out["applied"][1].append(applied)
                 out["measured"][0].append(t), out["measured"][1].append(measured)
                 srow = dict(field_id=fid, scale=measured, rotation=0.0, offset_x=0.0, offset_y=0.0, rms=0.003,
-                            n_stars=len(expected["gfa_id"]), accepted=1, applied_scale=applied)
+                            n_stars=len(expected["gfa_id"]), accepted=1, applied_scale=applied,
+                            design_id=int(fld["design_id"]), exposure_ns=t)
                 put(T.GUIDER_SCALE, serialize_message(T.GUIDER_SCALE.to_msg({n: np.array([v]) for n, v in srow.items()}, t)), t)
                 for topic, blob in blobs:
                     put(topic, _with_stamp(blob, t), t)
