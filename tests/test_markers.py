@@ -31,7 +31,7 @@ def _status(inst, seed=11):
     flags[5] = int(RobotFlags.COLLISION_FALLBACK)
     return dict(field_id=np.full(n, 3, np.int32), positioner_id=inst.robots.positioner_id.astype(np.int32),
                 alpha=rng.uniform(0, 360, n), beta=rng.uniform(0, 180, n), catalog_id=np.arange(n, dtype=np.int64),
-                fiber_type=fiber, flags=flags)
+                fiber_type=fiber, flags=flags, design_id=np.full(n, 1, np.int32))
 
 
 def _xy(marker):

@@ -3,6 +3,7 @@ reported once (log) and as /diagnostics, and the Jazzy-safe ``main``."""
 
 import math
 import sys
+import time
 
 import numpy as np
 import rclpy
@@ -83,18 +84,21 @@ class FPSNode(Node):
     def declare_freshness(self, watched=()):
         """Contract v2 freshness: ``max_input_age_s`` (node clock; an input older than this is not
         acted on; 0 = off) and ``watchdog_s`` (a WARN diagnostic when one of the ``watched`` inputs
-        has not come for this long, node clock; 0 = off). A clock that jumps backwards calls
-        :meth:`on_clock_reset` (override it to reset ordering state)."""
-        from rclpy.clock import JumpThreshold
+        has not come for this long; 0 = off). The watchdog counts **wall** seconds (a steady clock):
+        on sim time the clock stands still in lockstep and jumps between fields, which would hide a
+        dead input or fake one. A clock that jumps backwards calls :meth:`on_clock_reset`
+        (override it to reset ordering state)."""
+        from rclpy.clock import Clock, ClockType, JumpThreshold
         from rclpy.duration import Duration
 
-        from .logic import Watchdog
+        from .logic import InputGate, Watchdog
 
         self.declare("max_input_age_s", 0.0, non_negative, "oldest input acted on, s of node clock (0 = off)")
         self.declare("watchdog_s", 0.0, non_negative, "warn when an expected input stops for this long, s (0 = off)")
         self.watchdogs = {w: Watchdog(w, self.param("watchdog_s")) for w in watched}
+        self.age_gate = InputGate("input", self.param("max_input_age_s"), strict=False)
         if self.watchdogs:
-            self.create_timer(1.0, self._check_watchdogs)
+            self.create_timer(1.0, self._check_watchdogs, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._jump = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
             post_callback=self._on_jump)
@@ -102,11 +106,11 @@ class FPSNode(Node):
     def feed(self, what):
         w = getattr(self, "watchdogs", {}).get(what)
         if w is not None:
-            w.feed(self.now_ns())
+            w.feed(time.monotonic_ns())
             self.resolve(f"watchdog_{what.replace(' ', '_')}")
 
     def _check_watchdogs(self):
-        now = self.now_ns()
+        now = time.monotonic_ns()
         for what, w in self.watchdogs.items():
             w.timeout_s = self.param("watchdog_s")
             msg = w.check(now)
@@ -120,6 +124,17 @@ class FPSNode(Node):
                                                                ClockChange.ROS_TIME_DEACTIVATED):
             self.get_logger().info(f"clock jumped by {jump.delta.nanoseconds / 1e9:.3f} s: ordering state reset")
             self.on_clock_reset()
+
+    def too_old(self, what, t):
+        """True (and reported) when input ``what`` stamped ``t`` is older than ``max_input_age_s``."""
+        self.age_gate.max_age_s = self.param("max_input_age_s")
+        bad = self.age_gate.refuse(t, self.now_ns())
+        key = f"old_{what.replace(' ', '_')}"
+        if bad is not None:
+            self.problem(key, f"ignored {what}{bad[1][len('ignored input'):]}")
+            return True
+        self.resolve(key)
+        return False
 
     def on_clock_reset(self):
         """Called when the node clock jumps backwards or changes source; nodes reset their order here."""

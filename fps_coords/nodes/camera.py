@@ -32,12 +32,14 @@ class CameraNode(FPSNode):
         self.declare("truth_time_s", [0.0], lambda v: all(finite(x) for x in v), "true scale table: Unix s")
         self.declare("truth_scale", [0.0], lambda v: all(finite(x) for x in v), "true scale table: scales")
         self.declare("after_wok", False, lambda v: isinstance(v, bool), "publish after the wok targets of the stamp")
+        self.declare_freshness(watched=("boresight",))
         self.field = FieldLogic(inst)
         self.model = CameraModel(inst, true_scale=self.param("true_scale") or None, rotation=self.param("rotation"),
                                  offset_x=self.param("offset_x"), offset_y=self.param("offset_y"),
                                  noise_pix=self.param("noise_pix"), seed=self.param("seed"),
                                  scale_table=self._table())
         self.stars = None
+        self.waiting = None  # a boresight whose design's guide stars have not arrived yet
         self.pub = self.create_publisher(GUIDER_CENTROIDS.msg_type, GUIDER_CENTROIDS.name, GUIDER_CENTROIDS.qos)
         self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_guide_stars,
                                  DESIGN_GUIDE_STARS.qos)
@@ -61,16 +63,25 @@ class CameraNode(FPSNode):
         ts, sc = list(self.param("truth_time_s")), list(self.param("truth_scale"))
         return None if len(ts) < 2 else (ts, sc)
 
+    def on_guide_stars(self, msg):
+        super().on_guide_stars(msg)
+        waiting, self.waiting = self.waiting, None
+        if waiting is not None:
+            self.on_boresight(waiting)
+
     def on_boresight(self, msg):
-        if self.stars is None:
-            return
         try:
             row = BORESIGHT.from_msg(msg)[0]
             check_boresight_row(row)
             t = header_ns(msg)
+            self.feed("boresight")
+            if self.too_old("boresight", t):
+                return
             stars = self.stars_of(row["design_id"])
-            if stars is None:
-                self.problem("no_guide_stars", f"boresight of design {int(row['design_id'])} but not its guide stars")
+            if stars is None:  # the exposure waits for its design's guide stars (the newest such boresight)
+                self.waiting = msg
+                self.problem("no_guide_stars", f"boresight of design {int(row['design_id'])} but not its guide "
+                                               f"stars yet; waiting")
                 return
             self.resolve("no_guide_stars")
             cols = self.model.centroids(self.field.observation(row, t, self.model.scale_at(t)), stars, t)

@@ -39,12 +39,14 @@ class GuiderNode(FPSNode):
         self.declare("recency_s", 120.0, positive, "e-folding time of the recency weights, s")
         self.declare("clip_sigma", 3.0, positive, "sigma clip of the history")
         self.declare("max_step_ppm", 100.0, non_negative, "largest applied change per update, ppm")
+        self.declare_freshness(watched=("boresight", "centroids"))
         self.field = FieldLogic(inst)
         self.model = GuiderModel(inst, **self._model_kwargs())
         self.add_post_set_parameters_callback(self._after_set)
         self.stars = None
         self.field_id = -1
         self.boresights = collections.OrderedDict()  # stamp ns -> boresight row
+        self.waiting = set()  # stamps of boresights waiting for their design's guide stars
         self.pending = collections.OrderedDict()  # stamp ns -> centroid rows waiting for their boresight
         self.last_ns = None
         self.expected_pub = self.create_publisher(GUIDER_EXPECTED.msg_type, GUIDER_EXPECTED.name, GUIDER_EXPECTED.qos)
@@ -65,6 +67,9 @@ class GuiderNode(FPSNode):
         kw["default_scale"] = self.param("default_scale") or None
         return kw
 
+    def on_clock_reset(self):
+        self.last_ns = None  # replayed or restarted time: the exposures start again
+
     def _after_set(self, params):
         kw = self._model_kwargs()
         default = kw.pop("default_scale")
@@ -73,19 +78,35 @@ class GuiderNode(FPSNode):
         if default is not None:
             self.model.default_scale = default
 
+    def on_guide_stars(self, msg):
+        super().on_guide_stars(msg)
+        # boresights (and their centroids) that waited for these guide stars: joined by design
+        for t, row in list(self.boresights.items()):
+            if t in self.waiting and self.stars_of(row["design_id"]) is not None:
+                self.waiting.discard(t)
+                self.answer(row, t)
+
     def on_boresight(self, msg):
         rows = self.decode(BORESIGHT, msg, "bad_boresight", "boresight", lambda r: check_boresight_row(r[0]))
         if rows is None:
             return
         row = rows[0]
         t = header_ns(msg)
+        self.feed("boresight")
+        if self.too_old("boresight", t):
+            return
         self.boresights[t] = row
         while len(self.boresights) > _KEEP:
             self.boresights.popitem(last=False)
+        self.waiting &= set(self.boresights)
         if self.stars_of(row["design_id"]) is None:
+            self.waiting.add(t)
             self.problem("no_guide_stars", f"boresight of design {int(row['design_id'])} received but not its "
-                                           f"guide stars")
+                                           f"guide stars yet; waiting")
             return
+        self.answer(row, t)
+
+    def answer(self, row, t):
         self.resolve("no_guide_stars")
         try:
             expected, on = self.expected(row, t)
@@ -105,6 +126,9 @@ class GuiderNode(FPSNode):
         if rows is None:
             return
         t = header_ns(msg)
+        self.feed("centroids")
+        if self.too_old("centroids", t):
+            return
         if self.last_ns is not None and t <= self.last_ns:
             self.problem("stale_centroids", f"ignored centroids stamped {t} ns, not after {self.last_ns} ns")
             return

@@ -48,7 +48,7 @@ class PointingNode(FPSNode):
         if names & {"field_id", "ra", "dec", "position_angle"}:
             self.field = {k: self.param(k) for k in ("field_id", "ra", "dec", "position_angle")}
             self.field["design_id"] = -1  # the parameter field is no design
-            self.tick()
+            self.tick(change=True)
 
     def on_field(self, msg):
         try:
@@ -64,12 +64,15 @@ class PointingNode(FPSNode):
         self.field = field
         self.get_logger().info(f"field {field['field_id']} (design {field['design_id']}): ra {field['ra']} dec {field['dec']} "
                                f"pa {field['position_angle']}")
-        self.tick()
+        self.tick(change=True)
 
-    def tick(self):
+    def tick(self, change=False):
         now = self.now_ns()
         if now <= 0:
             return  # sim time not started yet
+        last = self.stamps.last_ns
+        if not change and last is not None and last - self.stamps.jump_ns < now <= last:
+            return  # a timer tick at a clock reading already published (a clock jump fires timers twice)
         # One boresight per stamp: a field change at the clock reading of the last tick is stamped
         # (and computed for) 1 ns later.
         t = self.stamps.next(now)

@@ -34,6 +34,7 @@ from .plan import hhmm, iso
 from .summary import NightSummary
 
 N_SIM_NODES = 6  # design pointing field robot guider camera: each subscribes /clock
+DRAIN_S = 0.5  # wall seconds the driver keeps spinning after the last update (see NightDriver.drain)
 WARMUP_S = 1800.0  # first update this long before the first field (older than the guider's max_age)
 
 
@@ -61,6 +62,7 @@ class NightDriver:
         self.params = AsyncParameterClient(self.node, "design")
         self.seen = {ROBOT_STATUS.name: set(), ROBOT_COMMANDS.name: set(), GUIDER_SCALE.name: set()}
         self.status_field = {}
+        self.boresights = {}  # ms bucket -> {stamp: field id} of every boresight of a design
         self.design_field = None
         self.now_ns = 0
         for name in (BORESIGHT.name, WOK_TARGETS.name, ROBOT_STATUS.name, ROBOT_COMMANDS.name, GUIDER_SCALE.name):
@@ -71,6 +73,11 @@ class NightDriver:
     # ------------------------------------------------------------------ plumbing
     def _on(self, name, msg):
         self.summary.add(name, time.time_ns(), time.time_ns(), msg)
+        if name == BORESIGHT.name:
+            row = BORESIGHT.from_msg(msg)[0]
+            if int(row["design_id"]) >= 0:
+                s = stamp_to_ns(msg.header.stamp)
+                self.boresights.setdefault(s // 1_000_000, {})[s] = int(row["field_id"])
         if name in self.seen:
             t = stamp_to_ns(msg.header.stamp)
             self.seen[name].add(t)
@@ -118,9 +125,19 @@ class NightDriver:
         if not res.successful:
             raise FPSError(f"night driver: design node refused {path!r}: {res.reason}")
 
+    def update_stamp(self, t, field_id):
+        """The stamp of the update of clock tick ``t``: the last boresight of ``field_id`` stamped in
+        [t, t + 1 ms) -- ``t`` itself, or 1 ns later when the pointing node published a field change at
+        the clock reading of its last tick (one boresight per stamp). ``t`` if none came yet."""
+        near = [s for s, f in self.boresights.get(t // 1_000_000, {}).items()
+                if t <= s < t + 1_000_000 and f == field_id]
+        return max(near) if near else t
+
     def complete(self, t, field_id, grace_s=1.0):
-        """True when update ``t`` is complete: status of ``field_id`` and guider scale at ``t``
-        (and the commands, unless they are ``grace_s`` late: a colliding configuration is never commanded)."""
+        """True when update ``t`` is complete: status of ``field_id`` and guider scale at the update's
+        stamp (:meth:`update_stamp`), and the commands, unless they are ``grace_s`` late: a colliding
+        configuration is never commanded."""
+        t = self.update_stamp(t, field_id)
         if self.status_field.get(t) != field_id or t not in self.seen[GUIDER_SCALE.name]:
             return False
         if t in self.seen[ROBOT_COMMANDS.name]:
@@ -151,7 +168,17 @@ class NightDriver:
             self._run_lockstep(progress)
         else:
             self._run_paced(progress)
+        self.drain()
         return self.summary
+
+    def drain(self, seconds=DRAIN_S):
+        """Keep spinning a moment after the last update, before anyone stops the suite: a reliable
+        sample still in flight (a retransmission under load) reaches every reader, the recorder
+        included, only while its writer exists (a CI run once lost the night's last wok table)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self._check_stop()
+            self.executor.spin_once(timeout_sec=0.02)
 
     def _warmup(self, slot):
         p = self.plan.period_ns
@@ -187,8 +214,7 @@ class NightDriver:
                 # The slew update lies outside the window. The field node may get this boresight before the
                 # new design's field message and wait for the next one (the window's first tick) instead.
                 try:
-                    self.spin_until(lambda: self.status_field.get(t) == fid and t in self.seen[GUIDER_SCALE.name],
-                                    5.0, f"field {s.field.name} to reach the robots")
+                    self.spin_until(lambda: self.complete(t, fid), 5.0, f"field {s.field.name} to reach the robots")
                 except FPSError:
                     self.log(f"night: slew update of field {s.field.name} incomplete; continuing")
             last_ok = time.monotonic()
