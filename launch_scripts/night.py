@@ -33,6 +33,13 @@ from launch_scripts.launch_suite import Suite, default_params_dir, format_value,
 SIM_NODES = ("design", "pointing", "field", "robot", "guider", "camera")
 
 
+def first_design_id(path):
+    """design_id of a design file (the pointing node starts on the night's first design)."""
+    from fps_coords.nodes.logic import design_columns
+
+    return int(design_columns(path)[0]["design_id"])
+
+
 def suite_parameters(plan, slots, rate_hz=None):
     """{node: {param: value}} of the simulation nodes for ``plan`` (sim time, site, truth)."""
     first = next(s for s in slots if not s.skipped)
@@ -42,6 +49,7 @@ def suite_parameters(plan, slots, rate_hz=None):
         design={**common, "design_file": first.design_file},
         pointing={**common, "site": site, "rate_hz": float(rate_hz or plan.rate_hz),
                   "altitude_limit": float(plan.altitude_limit), "field_id": first.field.field_id,
+                  "design_id": first_design_id(first.design_file),
                   "ra": first.field.ra, "dec": first.field.dec, "position_angle": first.field.position_angle},
         field={**common, "site": site},
         robot={**common, "site": site},

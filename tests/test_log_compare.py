@@ -13,7 +13,8 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from test_log_record import recorder, stop, wait_count  # noqa: E402
 
 from fps_coords.design import read_design  # noqa: E402
-from fps_coords.log.compare import compare  # noqa: E402
+from fps_coords.log.audit import audit  # noqa: E402
+from fps_coords.log.compare import compare, compare_offline  # noqa: E402
 from fps_coords.log.reader import LogReader  # noqa: E402
 from fps_coords.log.writer import LogWriter  # noqa: E402
 from fps_coords.times import jd_to_unix_ns, utc_jd  # noqa: E402
@@ -46,6 +47,15 @@ def night(tmp_path_factory):
 def test_compare_reproduces_recorded_commands(night):
     counts = {t.name: t.count for t in LogReader(night).topics()}
     assert counts[ROBOT_COMMANDS.name] >= 5 and counts["/clock"] > 0
+    # offline (the default): the nodes' logic classes straight from the log, every command, exactly
+    off = compare_offline(night)
+    assert off.ok and off.n_commands == counts[ROBOT_COMMANDS.name] and off.max_deg == 0.0, off.lines()
+    assert off.wok_um == 0.0 and len(off.per_robot) == 500
+    # the free-running log's lineage is clean too (one command per update, no mixed designs)
+    res = audit(night)
+    assert res.ok and not res.lockstep, res.lines()
+    assert res.commands == res.updates == counts[ROBOT_COMMANDS.name]
+    # --live: through freshly started field and robot node processes
     result = compare(night, 1e-9)
     assert result.ok, result.lines()
     # every command whose boresight is in the log (the first may predate the recorder's latched boresight)

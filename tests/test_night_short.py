@@ -16,6 +16,8 @@ rclpy = pytest.importorskip("rclpy")
 
 from nodes_helpers import ROOT  # noqa: E402
 
+from fps_coords.log.audit import audit  # noqa: E402
+from fps_coords.log.compare import compare_offline  # noqa: E402
 from fps_coords.log.reader import LogReader  # noqa: E402
 from fps_coords.sim.summary import CONVERGED_PPM  # noqa: E402
 from launch_scripts.launch_suite import child_environment  # noqa: E402
@@ -46,9 +48,14 @@ def test_short_night_completes_and_is_recorded(runs):
             assert f["placed_min"] + f["unreachable_max"] + f["lost_max"] >= 490
         with LogReader(res["output"]) as r:
             counts = {t.name: t.count for t in r.topics()}
-        assert counts["/fps/robot/commands"] >= 240
-        # /fps/guider/scale is latched (keep last 1): the recorder can miss a row when two come close
-        assert counts["/fps/guider/scale"] >= 200
+        # one command per update, nothing lost (contract v2: the scale is latched with history, so no
+        # row is overwritten before the recorder has it): the start-up scale row + one per exposure
+        assert counts["/fps/robot/commands"] == counts["/fps/field/wok_targets"] == counts["/fps/boresight"] == 242
+        assert counts["/fps/guider/scale"] == 243
+        res_audit = audit(res["output"])
+        assert res_audit.ok and res_audit.field_changes == 1, res_audit.lines()
+        cmp = compare_offline(res["output"])
+        assert cmp.ok and cmp.max_deg == 0.0 and cmp.n_commands == 242, cmp.lines()
 
 
 def test_guider_converges_and_tracks_the_drift_from_the_log(runs):
@@ -65,14 +72,16 @@ def test_guider_converges_and_tracks_the_drift_from_the_log(runs):
 
 
 def test_rerun_commands_the_same_angles(runs):
-    a, b = (r["logged"].commands for r in runs[:2])
-    common = sorted(a.keys() & b.keys())
-    assert len(common) >= 240
-    worst = 0.0
-    for t in common:
-        assert np.array_equal(a[t][0], b[t][0])
-        worst = max(worst, float(np.max(np.abs(a[t][1] - b[t][1]))), float(np.max(np.abs(a[t][2] - b[t][2]))))
-    assert worst < 1e-9, worst
+    """Identical command streams, counts and values, in the three runs (two as processes, one
+    composed): the joins are by identity and stamp, never by arrival order."""
+    a = runs[0]["logged"].commands
+    assert len(a) == 242
+    for other in runs[1:]:
+        b = other["logged"].commands
+        assert sorted(a) == sorted(b)
+        for t in a:
+            assert np.array_equal(a[t][0], b[t][0])
+            assert np.array_equal(a[t][1], b[t][1]) and np.array_equal(a[t][2], b[t][2]), t
 
 
 def _marked(marker):

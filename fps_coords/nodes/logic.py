@@ -534,8 +534,9 @@ class FieldJoin:
       columns ``scale``, ``scale_stamp_ns``). The one remaining ordering rule, and its reason: the
       guider answers boresight ``p`` with a scale stamped ``p``, on another topic than the
       boresights, so the boresight after ``p`` can arrive before that scale. When the guider has
-      been answering every boresight (the one before ``p`` was answered), boresight ``t`` waits up to
-      ``wait_s`` (wall seconds) for the scale of ``p``; then the output depends on the stamps only.
+      been answering every boresight (the one before ``p`` was answered; or ``p`` is the first and
+      the guider is up), boresight ``t`` waits up to ``wait_s`` (wall seconds) for the scale of
+      ``p``; then the output depends on the stamps only.
       The scale is a property of the telescope, not of a design: it carries over a field change.
     * **Order and age** of boresights: :class:`InputGate` (``max_age_s``).
 
@@ -646,8 +647,10 @@ class FieldJoin:
 
     def _must_wait(self, prev, before):
         newest = self.scales[-1][0] if self.scales else None
-        return (self.wait_s > 0 and newest is not None and prev is not None and before is not None
-                and before <= newest < prev)
+        # "answering": the guider's newest scale is at least as new as the boresight before the previous
+        # one; with no boresight before the previous one, a guider that is up (its start-up row) counts
+        return (self.wait_s > 0 and newest is not None and prev is not None and newest < prev
+                and (before is None or before <= newest))
 
     def scale_for(self, t):
         """(stamp, value) of the newest guider scale stamped strictly before ``t``; (0, None) if none."""

@@ -1,6 +1,6 @@
 """Pointing node: the boresight (alt, az, parallactic angle, hour angle) of the current field.
 
-Parameters: ``site`` ("APO"/"LCO"), ``field_id``, ``ra``, ``dec``, ``position_angle`` (deg; the
+Parameters: ``site`` ("APO"/"LCO"), ``field_id``, ``design_id``, ``ra``, ``dec``, ``position_angle`` (deg; the
 field until a design field arrives), ``rate_hz`` (publication rate, ROS clock: sim time works
 with ``use_sim_time``), ``altitude_limit`` (deg; default the site's). Subscribes the latched
 design field: a new field is published at once. Publishes BORESIGHT (latched) stamped with the
@@ -25,6 +25,8 @@ class PointingNode(FPSNode):
         super().__init__("pointing", **kwargs)
         site = self.declare("site", "APO", site_ok, "site name", read_only=True)
         self.declare("field_id", 0, lambda v: isinstance(v, int), "field id of the parameter field")
+        self.declare("design_id", -1, lambda v: isinstance(v, int) and v >= -1,
+                     "design of the parameter field (-1: none; the night sets its first design)")
         self.declare("ra", 35.0, lambda v: finite(v) and 0 <= v < 360, "field centre ra, ICRS deg")
         self.declare("dec", 20.0, lambda v: finite(v) and -90 <= v <= 90, "field centre dec, ICRS deg")
         self.declare("position_angle", 12.0, finite, "position angle, deg")
@@ -32,7 +34,7 @@ class PointingNode(FPSNode):
         self.declare("altitude_limit", get_site(site).altitude_limit, lambda v: finite(v) and -90 <= v <= 90,
                      "lowest altitude observed, deg")
         self.field = dict(field_id=self.param("field_id"), ra=self.param("ra"), dec=self.param("dec"),
-                          position_angle=self.param("position_angle"), design_id=-1)
+                          position_angle=self.param("position_angle"), design_id=self.param("design_id"))
         self.stamps = StampSequencer()
         self.pub = self.create_publisher(BORESIGHT.msg_type, BORESIGHT.name, BORESIGHT.qos)
         self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field, DESIGN_FIELD.qos)
@@ -45,9 +47,8 @@ class PointingNode(FPSNode):
         if "rate_hz" in names:
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / self.param("rate_hz"), self.tick)
-        if names & {"field_id", "ra", "dec", "position_angle"}:
-            self.field = {k: self.param(k) for k in ("field_id", "ra", "dec", "position_angle")}
-            self.field["design_id"] = -1  # the parameter field is no design
+        if names & {"field_id", "ra", "dec", "position_angle", "design_id"}:
+            self.field = {k: self.param(k) for k in ("field_id", "ra", "dec", "position_angle", "design_id")}
             self.tick(change=True)
 
     def on_field(self, msg):
@@ -61,6 +62,8 @@ class PointingNode(FPSNode):
             self.problem("bad_field", f"ignored design field: {exc}")
             return
         self.resolve("bad_field")
+        if field == self.field:
+            return  # the field already pointed at (the latched design of the parameter field): no new boresight
         self.field = field
         self.get_logger().info(f"field {field['field_id']} (design {field['design_id']}): ra {field['ra']} dec {field['dec']} "
                                f"pa {field['position_angle']}")
