@@ -95,6 +95,7 @@ def run_night(plan_path, *, speed=None, compose=False, output=None, rate_hz=None
     plan = load_plan(plan_path)  # PlanError before anything starts
     slots = plan.schedule(rate_hz)
     output = output or f"night-{plan.name}.mcap"
+    os.makedirs(os.path.dirname(os.path.abspath(output)), exist_ok=True)  # else the recorder cannot open it
     workdir = workdir or os.path.splitext(os.path.abspath(output))[0] + ".designs"
     for s in slots:
         if s.skipped:

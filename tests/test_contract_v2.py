@@ -210,7 +210,7 @@ def test_the_second_boresight_waits_for_the_answer_to_the_first():
     for order in ("scale first", "boresight first"):
         join = FieldJoin(FieldLogic(INST), wait_s=1.0)
         join.add_targets(targets_of(A))
-        join.add_scale(0, INST.site.scale)  # the guider's start-up row
+        join.add_scale(0, INST.site.scale, exposure_ns=0)  # the guider's start-up row
         out = published(join.add_boresight(bore(T0, A), T0, wall_now=0.0))
         if order == "scale first":
             out += published(join.add_scale(T0, 1.00002))
@@ -219,3 +219,34 @@ def test_the_second_boresight_waits_for_the_answer_to_the_first():
             out += published(join.add_boresight(bore(T0 + 1800 * S, A), T0 + 1800 * S, wall_now=0.0))
             out += published(join.add_scale(T0, 1.00002))
         assert [int(w["scale_stamp_ns"][0]) for _, w in out] == [0, T0], order
+
+
+def test_late_scales_are_waited_for_however_late_while_the_guider_answers():
+    """Under load the field node can receive boresight t before the guider's scales of t - 1 *and*
+    t - 2 (a CI night run did): it still waits for the scale of t - 1 and uses it."""
+    join = FieldJoin(FieldLogic(INST), wait_s=1.0)
+    join.add_targets(targets_of(A))
+    join.add_scale(0, INST.site.scale, exposure_ns=0)
+    out = published(join.add_boresight(bore(T0, A), T0, wall_now=0.0))
+    out += published(join.add_scale(T0, 1.00001))
+    out += published(join.add_boresight(bore(T0 + S, A), T0 + S, wall_now=0.0))
+    out += published(join.add_boresight(bore(T0 + 2 * S, A), T0 + 2 * S, wall_now=0.0))  # before scale(T0 + S)
+    assert len(out) == 2
+    out += published(join.add_scale(T0 + S, 1.00002))
+    assert [int(w["scale_stamp_ns"][0]) for _, w in out] == [0, T0, T0 + S]
+
+
+def test_a_silent_guider_costs_one_wait_not_one_per_update():
+    join = FieldJoin(FieldLogic(INST), wait_s=1.0)
+    join.add_targets(targets_of(A))
+    join.add_scale(0, INST.site.scale, exposure_ns=0)  # the guider is up ... but never answers
+    assert len(published(join.add_boresight(bore(T0, A), T0, wall_now=0.0))) == 1
+    assert published(join.add_boresight(bore(T0 + S, A), T0 + S, wall_now=0.0)) == []  # waits once
+    ev = join.poll(wall_now=1.5)
+    assert len(published(ev)) == 1 and "scale_late" in problems(ev)
+    for k in range(2, 6):  # no more waits
+        assert len(published(join.add_boresight(bore(T0 + k * S, A), T0 + k * S, wall_now=2.0))) == 1
+    # an answer makes it wait again
+    join.add_scale(T0 + 5 * S, 1.00003)
+    assert len(published(join.add_boresight(bore(T0 + 6 * S, A), T0 + 6 * S, wall_now=3.0))) == 1  # T0+5S answered
+    assert published(join.add_boresight(bore(T0 + 7 * S, A), T0 + 7 * S, wall_now=3.0)) == []  # waits for T0+6S

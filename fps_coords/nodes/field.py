@@ -84,7 +84,8 @@ class FieldNode(FPSNode):
 
     def on_scale(self, msg):
         try:
-            s = float(GUIDER_SCALE.from_msg(msg)[0]["applied_scale"])
+            row = GUIDER_SCALE.from_msg(msg)[0]
+            s = float(row["applied_scale"])
             if not (math.isfinite(s) and self.param("scale_min") <= s <= self.param("scale_max")):
                 raise MessageError(f"applied_scale {s!r} is outside [{self.param('scale_min')}, "
                                    f"{self.param('scale_max')}]")
@@ -92,7 +93,7 @@ class FieldNode(FPSNode):
             self.problem("bad_scale", f"ignored guider scale: {exc}")
             return
         self.resolve("bad_scale")
-        self.apply(self.join.add_scale(header_ns(msg), s))
+        self.apply(self.join.add_scale(header_ns(msg), s, exposure_ns=int(row["exposure_ns"])))
 
     def on_boresight(self, msg):
         rows = self.decode(BORESIGHT, msg, "bad_boresight", "boresight", lambda r: check_boresight_row(r[0]))

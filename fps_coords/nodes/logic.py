@@ -8,6 +8,7 @@ pixels); times are integer nanoseconds since the Unix epoch (ROS time, UTC).
 """
 
 import bisect
+import collections
 import math
 import time
 
@@ -533,10 +534,12 @@ class FieldJoin:
       (the site default when there is none); its value and stamp travel with the output (lineage
       columns ``scale``, ``scale_stamp_ns``). The one remaining ordering rule, and its reason: the
       guider answers boresight ``p`` with a scale stamped ``p``, on another topic than the
-      boresights, so the boresight after ``p`` can arrive before that scale. When the guider has
-      been answering every boresight (the one before ``p`` was answered; or ``p`` is the first and
-      the guider is up), boresight ``t`` waits up to ``wait_s`` (wall seconds) for the scale of
-      ``p``; then the output depends on the stamps only.
+      boresights, so the boresight after ``p`` can arrive before that scale. While the guider is
+      *answering* -- it is up (its start-up row, ``exposure_ns`` 0) or a scale stamped with a
+      boresight's stamp has arrived, and no wait has timed out since -- boresight ``t`` waits up to
+      ``wait_s`` (wall seconds) for the scale of ``p``; then the output depends on the stamps only,
+      however late a scale is delivered. A wait that times out (the guider died, or has no stars)
+      ends "answering" until the next answer, so a silent guider costs one wait, not one per update.
       The scale is a property of the telescope, not of a design: it carries over a field change.
     * **Order and age** of boresights: :class:`InputGate` (``max_age_s``).
 
@@ -554,6 +557,8 @@ class FieldJoin:
         self.pending = None  # dict(row, t, design, prev, deadline, waits_for)
         self.last_seen = None  # stamp of the last boresight received (answered or pending)
         self.before_last = None
+        self.answering = False  # the guider answers boresights (see the class doc)
+        self.recent = collections.deque(maxlen=256)  # stamps of the boresights received
 
     # -- inputs
     def add_targets(self, cols):
@@ -574,7 +579,10 @@ class FieldJoin:
             out += self._release(None)
         return out
 
-    def add_scale(self, stamp, value, wall_now=None):
+    def add_scale(self, stamp, value, wall_now=None, exposure_ns=None):
+        """A guider scale stamped ``stamp``; ``exposure_ns`` 0 marks the guider's start-up row."""
+        if exposure_ns == 0 or int(stamp) in self.recent:
+            self.answering = True
         bisect_insort(self.scales, (int(stamp), float(value)))
         del self.scales[:-self.keep_scales]
         p = self.pending
@@ -598,6 +606,7 @@ class FieldJoin:
         d = int(row["design_id"])
         prev, before = self.last_seen, self.before_last
         self.before_last, self.last_seen = prev, t
+        self.recent.append(t)
         if d < 0:
             return out + [("problem", "no_design", "boresight of no design (design_id -1): not projected")]
         self.gate.accept(t)
@@ -633,6 +642,8 @@ class FieldJoin:
         self.pending = None
         self.last_seen = self.before_last = None
         self.scales = []
+        self.answering = False
+        self.recent.clear()
 
     # -- rules
     def _targets_of(self, design):
@@ -646,11 +657,7 @@ class FieldJoin:
         return prev is not None and bool(self.scales) and self.scales[-1][0] >= prev
 
     def _must_wait(self, prev, before):
-        newest = self.scales[-1][0] if self.scales else None
-        # "answering": the guider's newest scale is at least as new as the boresight before the previous
-        # one; with no boresight before the previous one, a guider that is up (its start-up row) counts
-        return (self.wait_s > 0 and newest is not None and prev is not None and newest < prev
-                and (before is None or before <= newest))
+        return self.wait_s > 0 and self.answering and prev is not None and not self._scale_arrived(prev)
 
     def scale_for(self, t):
         """(stamp, value) of the newest guider scale stamped strictly before ``t``; (0, None) if none."""
@@ -661,6 +668,7 @@ class FieldJoin:
         p, self.pending = self.pending, None
         out = []
         if late:
+            self.answering = False
             out.append(("problem", "scale_late", f"no guider scale for the boresight stamped {p['prev']} ns within "
                                                  f"{self.wait_s:g} s; using the newest one"))
         stamp, value = self.scale_for(p["t"])
