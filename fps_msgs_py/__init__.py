@@ -54,6 +54,7 @@ _LAZY = {
     "LATCHED": "topics",
     "LATCHED_HISTORY": "topics",
     "STREAM": "topics",
+    "STREAM_OFFERED": "topics",
     "CLOCK": "topics",
 }
 

@@ -71,6 +71,17 @@ STREAM = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+#: What the publishers of STREAM topics offer: the same, but transient local. Subscribers of the
+#: suite keep :data:`STREAM` (volatile: a late joiner never acts on a stale cycle); the recorder
+#: asks for transient local, so a subscription matched late by DDS (graph discovery is ahead of
+#: matching under load) still records the first cycles from the writer's last 10.
+STREAM_OFFERED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 CLOCK = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
@@ -138,6 +149,12 @@ class Topic:
     qos: QoSProfile
     frame_id: str
     doc: str
+
+    @property
+    def publisher_qos(self):
+        """The profile the topic's publishers offer: :data:`STREAM_OFFERED` for STREAM topics
+        (compatible with :data:`STREAM` subscribers), else :attr:`qos`."""
+        return STREAM_OFFERED if self.qos is STREAM else self.qos
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

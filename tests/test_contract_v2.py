@@ -221,7 +221,7 @@ def test_the_second_boresight_waits_for_the_answer_to_the_first():
         assert [int(w["scale_stamp_ns"][0]) for _, w in out] == [0, T0], order
 
 
-def test_late_scales_are_waited_for_however_late_while_the_guider_answers():
+def test_a_late_scale_is_waited_for_while_the_guider_answers():
     """Under load the field node can receive boresight t before the guider's scales of t - 1 *and*
     t - 2 (a CI night run did): it still waits for the scale of t - 1 and uses it."""
     join = FieldJoin(FieldLogic(INST), wait_s=1.0)

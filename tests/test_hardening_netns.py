@@ -25,6 +25,7 @@ from netns import Hosts, netns_unavailable  # noqa: E402  (tests/ is on sys.path
 from launch_scripts.launch_suite import child_environment, node_command  # noqa: E402
 
 CUT_S = 8.0
+MAX_AGE_S = 1.0  # the robot node's max_input_age_s here: 5 boresight periods
 RESUME_S = 15.0
 RATE_HZ = 5.0
 PROBE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "netns", "probe.py")
@@ -96,7 +97,7 @@ def test_suite_across_two_hosts_survives_a_link_cut(tmp_path):
             for name, params in (("design", {}), ("pointing", {"rate_hz": RATE_HZ}), ("field", {})):
                 hosts.start("a", node_command(name, params, python=sys.executable), env, logs)
             hosts.start("a", [sys.executable, PROBE, bs_file, "/fps/boresight"], env, logs)
-            hosts.start("b", node_command("robot", {}, python=sys.executable), env, logs)
+            hosts.start("b", node_command("robot", {"max_input_age_s": MAX_AGE_S}, python=sys.executable), env, logs)
             hosts.start("b", [sys.executable, PROBE, cmd_file, "/fps/robot/commands"], env, logs)
 
             t_start = time.monotonic()
@@ -126,12 +127,18 @@ def test_suite_across_two_hosts_survives_a_link_cut(tmp_path):
     during = [s for s, _ in bs if cut_wall <= s <= restore_wall]
     answered = [s for s in during if s in cmd_stamps]
     late = [(s, r) for s, r in cmds if cut_wall <= s <= restore_wall]
+    # commands made from outage-era wok tables: stamped in the outage, acted on only after the restore
+    # when already older than max_input_age_s (the probe receives a command ms after the robot node
+    # computed it: 0.5 s of margin for that)
+    stale = [(s, r) for s, r in late if (r - s) / 1e9 > MAX_AGE_S + 0.5]
     report = dict(first_commands_s=round(first_s, 2), cut_s=CUT_S, resume_s=round(resume_s, 2),
                   boresights_total=len(bs), commands_total=len(cmds), boresights_during_cut=len(during),
                   commands_for_them=len(answered), lost=len(during) - len(answered),
-                  delivered_late_after_restore=len([1 for s, r in late if r > restore_wall]), exit_codes=codes)
+                  delivered_late_after_restore=len([1 for s, r in late if r > restore_wall]),
+                  commands_from_outage_era_tables=len(stale), exit_codes=codes)
     print("\n[netns] " + json.dumps(report))
     (tmp_path / "netns_report.json").write_text(json.dumps(report))
     assert len(during) >= CUT_S * RATE_HZ * 0.8, "pointing on host a should not notice the cut"
     assert resume_s < RESUME_S
+    assert stale == [], f"{len(stale)} commands made from outage-era wok tables (max_input_age_s {MAX_AGE_S} s)"
     assert all(c == 0 for c in codes), codes

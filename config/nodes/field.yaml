@@ -7,6 +7,6 @@
     site: APO
     scale_min: 0.99
     scale_max: 1.01
-    scale_wait_s: 1.0
+    scale_wait_s: 5.0
     max_input_age_s: 5.0
     watchdog_s: 10.0

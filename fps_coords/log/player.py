@@ -45,6 +45,30 @@ class PlaybackPlan:
         self.speed = float(speed)
         self.loop = bool(loop)
 
+    def recorded_clock(self):
+        """(log times, clock values) in ns of the log's own ``/clock`` messages, sorted by log time;
+        None when the log has none. A night on sim time records its /clock: replayed with
+        ``--clock``, that -- not the recorder's wall time -- is the time the messages' stamps belong to."""
+        import numpy as np
+
+        from fps_msgs_py.stamps import stamp_to_ns
+
+        if not any(t.name == "/clock" and t.count for t in self.reader.topics()):
+            return None
+        pairs = sorted((m.log_time_ns, stamp_to_ns(m.message.clock)) for m in self.reader.messages(["/clock"]))
+        return np.array([p[0] for p in pairs], np.int64), np.array([p[1] for p in pairs], np.int64)
+
+    def clock_at(self, log_ns, recorded=None):
+        """The clock to publish at playback cursor ``log_ns``: the last recorded /clock value at or
+        before it (the first one before it), or the log time itself when the log has no /clock."""
+        import numpy as np
+
+        if recorded is None:
+            return int(log_ns)
+        lt, cv = recorded
+        k = int(np.searchsorted(lt, log_ns, side="right")) - 1
+        return int(cv[max(k, 0)])
+
     def outputs(self):
         """[(topic_out, type_name, topic_in, recorded QoS text)] of the selected topics."""
         return [(self.remap.get(t, t), self.reader.type_name(t), t, self.reader.topic_qos(t)) for t in self.topics]

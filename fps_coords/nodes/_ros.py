@@ -55,7 +55,8 @@ class FPSNode(Node):
         self._checks = {}
         self._descriptions = {}
         self._reported = set()
-        self.diagnostics_pub = self.create_publisher(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, DIAGNOSTICS.qos)
+        self.diagnostics_pub = self.create_publisher(DIAGNOSTICS.msg_type, DIAGNOSTICS.name,
+                                                     DIAGNOSTICS.publisher_qos)
         self.add_on_set_parameters_callback(self._on_set)
 
     def declare(self, name, default, check=None, description="", read_only=False):

@@ -34,7 +34,7 @@ class FieldNode(FPSNode):
         inst = self.declare_instrument()
         self.declare("scale_min", 0.99, positive, "lowest plausible guider scale")
         self.declare("scale_max", 1.01, positive, "highest plausible guider scale")
-        self.declare("scale_wait_s", 1.0, lambda v: finite(v) and v >= 0,
+        self.declare("scale_wait_s", 5.0, lambda v: finite(v) and v >= 0,
                      "wall seconds a boresight may wait for the guider scale of the previous one (0: never)")
         self.declare_freshness(watched=("boresight",))
         self.logic = FieldLogic(inst)
@@ -42,7 +42,7 @@ class FieldNode(FPSNode):
         self.add_post_set_parameters_callback(self._after_set)
         # A steady (wall) clock: on sim time in lockstep the ROS clock stands still while we wait.
         self.create_timer(0.05, lambda: self.apply(self.join.poll()), clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.pub = self.create_publisher(WOK_TARGETS.msg_type, WOK_TARGETS.name, WOK_TARGETS.qos)
+        self.pub = self.create_publisher(WOK_TARGETS.msg_type, WOK_TARGETS.name, WOK_TARGETS.publisher_qos)
         self.create_subscription(DESIGN_TARGETS.msg_type, DESIGN_TARGETS.name, self.on_targets, DESIGN_TARGETS.qos)
         self.create_subscription(GUIDER_SCALE.msg_type, GUIDER_SCALE.name, self.on_scale, GUIDER_SCALE.qos)
         self.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, self.on_boresight, BORESIGHT.qos)
@@ -100,6 +100,8 @@ class FieldNode(FPSNode):
         if rows is None:
             return
         self.feed("boresight")
+        if self.count_publishers(GUIDER_SCALE.name) > 0:
+            self.join.guider_present()
         self.apply(self.join.add_boresight(rows[0], header_ns(msg), self.now_ns()))
 
 

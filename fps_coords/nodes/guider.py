@@ -49,7 +49,7 @@ class GuiderNode(FPSNode):
         self.waiting = set()  # stamps of boresights waiting for their design's guide stars
         self.pending = collections.OrderedDict()  # stamp ns -> centroid rows waiting for their boresight
         self.last_ns = None
-        self.expected_pub = self.create_publisher(GUIDER_EXPECTED.msg_type, GUIDER_EXPECTED.name, GUIDER_EXPECTED.qos)
+        self.expected_pub = self.create_publisher(GUIDER_EXPECTED.msg_type, GUIDER_EXPECTED.name, GUIDER_EXPECTED.publisher_qos)
         self.scale_pub = self.create_publisher(GUIDER_SCALE.msg_type, GUIDER_SCALE.name, GUIDER_SCALE.qos)
         self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field_id, DESIGN_FIELD.qos)
         self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_guide_stars,

@@ -590,6 +590,12 @@ class FieldJoin:
             return self._release(None)
         return []
 
+    def guider_present(self):
+        """A guider publishes scales but none has arrived yet (DDS matched us late): expect its
+        answers, as its start-up row would have said."""
+        if not self.scales:
+            self.answering = True
+
     def add_boresight(self, row, t, now_ns=None, wall_now=None):
         t = int(t)
         bad = self.gate.refuse(t, now_ns)

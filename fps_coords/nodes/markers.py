@@ -100,7 +100,7 @@ class MarkersNode(FPSNode):
         super().__init__("markers", **kwargs)
         self.inst = self.declare_instrument()
         self.wok = None
-        self.pub = self.create_publisher(MARKERS.msg_type, MARKERS.name, MARKERS.qos)
+        self.pub = self.create_publisher(MARKERS.msg_type, MARKERS.name, MARKERS.publisher_qos)
         self.create_subscription(WOK_TARGETS.msg_type, WOK_TARGETS.name, self.on_wok, WOK_TARGETS.qos)
         self.create_subscription(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, self.on_status, ROBOT_STATUS.qos)
 

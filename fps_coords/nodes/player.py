@@ -5,9 +5,11 @@
 [--wait-subscribers SECONDS] [--ros-args ...]``
 
 Timing: at the original log-time spacing divided by ``--speed`` (``--fast``: as fast as
-possible). ``--clock`` publishes ``/clock`` (best effort) from the log's time (the log time of
-the playback cursor, every ``--clock-hz`` and before every message) so nodes on sim time follow
-it; the log's own ``/clock`` topic is then not replayed. QoS: the contract's profile for suite
+possible). ``--clock`` publishes ``/clock`` (best effort, every ``--clock-hz`` and before every
+message) so nodes on sim time follow it: the clock the log recorded at the playback cursor (the
+last ``/clock`` message logged before it: a night's sim time, which its stamps belong to), or the
+cursor's log time when the log has no ``/clock``; the log's own ``/clock`` topic is then not
+replayed. With ``--loop`` the clock jumps back at every pass: nodes reset their ordering state. QoS: the contract's profile for suite
 topics (latched topics stay latched), else the recorded offered profile. ``--start``/``--end``
 are seconds from the log's start. Exits 0 when the log is played (never with ``--loop``).
 """
@@ -64,6 +66,7 @@ class Player:
         self.cursor_ns = self.log0
         self.published = 0
         self.lateness = []  # s late per message (wall publish - due)
+        self.recorded = plan.recorded_clock() if clock else None
         if clock:
             node.create_timer(1.0 / clock_hz, self.publish_clock)
 
@@ -74,7 +77,7 @@ class Player:
             self.cursor_ns = max(self.cursor_ns, self.log0 + int((time.monotonic() - self.t0) * self.plan.speed * 1e9))
         from fps_msgs_py.stamps import ns_to_stamp
 
-        self.clock_pub.publish(self._Clock(clock=ns_to_stamp(self.cursor_ns)))
+        self.clock_pub.publish(self._Clock(clock=ns_to_stamp(self.plan.clock_at(self.cursor_ns, self.recorded))))
 
     def step(self):
         if self.t0 is None:

@@ -62,6 +62,7 @@ class RecorderNode(FPSNode):
                                      compression=compression)
         self.get_logger().info(f"recording to {self.session.path}")
         self._subs = {}
+        self._added, self._durability = set(), {}
         self._suite = TOPICS
         names = list(TOPICS) if list(topics) in (["all"], [""], []) else [t for t in topics if t]
         for name in names:
@@ -72,11 +73,28 @@ class RecorderNode(FPSNode):
         self.create_timer(self.param("discover_period"), self.rescan)
         self.rescan()
 
+    def _stream_durability(self, name):
+        """Durability to ask on a suite topic: its publishers' offered one (transient local for the
+        suite's STREAM publishers, so a late DDS match still records the first cycles from the
+        writers' history), but volatile as soon as one publisher offers only volatile (a tool, a
+        replay): a transient-local reader would not match it (as rosbag2 adapts to the offer)."""
+        from rclpy.qos import DurabilityPolicy
+
+        offered = self._suite[name].publisher_qos.durability
+        if offered != DurabilityPolicy.TRANSIENT_LOCAL:
+            return offered
+        infos = self.get_publishers_info_by_topic(name)
+        if any(i.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL for i in infos):
+            return DurabilityPolicy.VOLATILE
+        return offered
+
     def _subscribe(self, name, cls, qos=None):
         from ..log.msgdef import ros_type_name
 
         qos = topic_qos(name) if qos is None else qos
-        self.session.add_topic(name, ros_type_name(cls), qos_to_dict(qos))
+        if name not in self._added:
+            self._added.add(name)
+            self.session.add_topic(name, ros_type_name(cls), qos_to_dict(qos))
 
         def callback(data, info, name=name):
             self.session.on_message(name, data, time.time_ns(), info.get("publication_sequence_number"))
@@ -84,8 +102,10 @@ class RecorderNode(FPSNode):
         # Same reliability / durability as the topic's contract, but a deep queue: a latched topic's
         # depth 1 would let a burst (two scale fits between two executor turns) overwrite a
         # message before it is written.
+        durability = self._stream_durability(name) if name in self._suite else qos.durability
+        self._durability[name] = durability
         deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(int(qos.depth), RECORD_QUEUE_DEPTH),
-                          reliability=qos.reliability, durability=qos.durability)
+                          reliability=qos.reliability, durability=durability)
         self._subs[name] = self.create_subscription(cls, name, callback, deep, raw=True)
 
     def _discovered_qos(self, name):
@@ -109,6 +129,14 @@ class RecorderNode(FPSNode):
                                     None if name in self._suite else self._discovered_qos(name))
                 except Exception as exc:  # noqa: BLE001 - an unknown type must not stop the recording
                     self.problem(f"cannot_record:{name}", f"cannot record {name} ({types[0]}): {exc}")
+        from rclpy.qos import DurabilityPolicy
+
+        for name in list(self._subs):
+            if (name in self._suite and self._durability.get(name) == DurabilityPolicy.TRANSIENT_LOCAL
+                    and self._stream_durability(name) == DurabilityPolicy.VOLATILE):
+                self.get_logger().info(f"{name}: a publisher offers only volatile; recording it volatile")
+                self.destroy_subscription(self._subs.pop(name))
+                self._subscribe(name, self._suite[name].msg_type)
         for name in self._subs:
             self.session.set_single_publisher(name, self.count_publishers(name) == 1)
 

@@ -50,8 +50,8 @@ class RobotNode(FPSNode):
         self.logic = RobotLogic(self.inst, self.param("park_alpha"), self.param("park_beta"))
         self._configure_collisions()
         self.add_post_set_parameters_callback(self._after_set)
-        self.commands_pub = self.create_publisher(ROBOT_COMMANDS.msg_type, ROBOT_COMMANDS.name, ROBOT_COMMANDS.qos)
-        self.status_pub = self.create_publisher(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, ROBOT_STATUS.qos)
+        self.commands_pub = self.create_publisher(ROBOT_COMMANDS.msg_type, ROBOT_COMMANDS.name, ROBOT_COMMANDS.publisher_qos)
+        self.status_pub = self.create_publisher(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, ROBOT_STATUS.publisher_qos)
         self.create_subscription(WOK_TARGETS.msg_type, WOK_TARGETS.name, self.on_wok, WOK_TARGETS.qos)
 
     def _configure_collisions(self):

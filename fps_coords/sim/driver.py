@@ -34,6 +34,7 @@ from .plan import hhmm, iso
 from .summary import NightSummary
 
 N_SIM_NODES = 6  # design pointing field robot guider camera: each subscribes /clock
+SETTLE_S = 1.0  # wall seconds between "every node is in the graph" and the first update
 DRAIN_S = 0.5  # wall seconds the driver keeps spinning after the last update (see NightDriver.drain)
 WARMUP_S = 1800.0  # first update this long before the first field (older than the guider's max_age)
 
@@ -58,7 +59,7 @@ class NightDriver:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.clock_pub = self.node.create_publisher(Clock, CLOCK_TOPIC.name, CLOCK_TOPIC.qos)
-        self.truth_pub = self.node.create_publisher(SIM_TRUTH.msg_type, SIM_TRUTH.name, SIM_TRUTH.qos)
+        self.truth_pub = self.node.create_publisher(SIM_TRUTH.msg_type, SIM_TRUTH.name, SIM_TRUTH.publisher_qos)
         self.params = AsyncParameterClient(self.node, "design")
         self.seen = {ROBOT_STATUS.name: set(), ROBOT_COMMANDS.name: set(), GUIDER_SCALE.name: set()}
         self.status_field = {}
@@ -67,7 +68,8 @@ class NightDriver:
         self.now_ns = 0
         for name in (BORESIGHT.name, WOK_TARGETS.name, ROBOT_STATUS.name, ROBOT_COMMANDS.name, GUIDER_SCALE.name):
             t = TOPICS[name]
-            self.node.create_subscription(t.msg_type, name, lambda m, n=name: self._on(n, m), t.qos)
+            # as the recorder: the writers' history, so a late DDS match still sees the first updates
+            self.node.create_subscription(t.msg_type, name, lambda m, n=name: self._on(n, m), t.publisher_qos)
         self.node.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self._on_field, DESIGN_FIELD.qos)
 
     # ------------------------------------------------------------------ plumbing
@@ -155,6 +157,9 @@ class NightDriver:
                         and n.count_subscribers(BORESIGHT.name) >= 4 and self.design_field is not None
                         and self.params.services_are_ready(),
                         max(self.timeout, 60.0), "every node of the suite to come up", republish=False)
+        # The graph shows an endpoint before DDS has matched it with every peer (seconds under load):
+        # give the matching a moment, or the first updates of the night can miss a reader.
+        self.drain(SETTLE_S)
 
     def run(self, progress=None):
         """Run every slot; ``progress(slot, wall_s)`` is called after each one (skipped ones too)."""
