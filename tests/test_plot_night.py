@@ -48,13 +48,33 @@ def test_placement_error_and_reachable(night_log):
     night = read_night(path)
     s = night_series(night)
     x, err = s["placement_rms"]
+    _, err_max = s["placement_max"]
     tt, ts = info["truth"]
     t_app, s_app = info["applied"]
-    fid = night.scale["field_id"]
-    r_rms = np.array([night.field_radius[int(f)][0] for f in fid])
-    want = r_rms * np.abs(np.interp(t_app.astype(float), tt.astype(float), ts) / s_app - 1) * 1000.0
-    np.testing.assert_allclose(err, want, rtol=1e-12)
-    assert 150 < r_rms[0] < 250  # RMS radius of 500 targets over a 325 mm wok
+    # the summary's definition (one truth for plot, report and fps-night), recomputed here from the
+    # log's wok tables: per update t, r * |s_used / s_truth(t) - 1| over the update's good targets,
+    # s_used the applied scale stamped last before t (the site default before any)
+    from fps_coords.log.reader import LogReader
+    from fps_msgs_py.stamps import stamp_to_ns
+    from fps_msgs_py.topics import WOK_TARGETS
+
+    want_t, want_rms, want_max = [], [], []
+    with LogReader(path) as r:
+        for m in r.messages([WOK_TARGETS.name]):
+            t = stamp_to_ns(m.message.header.stamp)
+            rows = WOK_TARGETS.from_msg(m.message)
+            rad = np.hypot(rows["x_wok"], rows["y_wok"])[rows["flags"] == 0]
+            k = np.searchsorted(t_app, t) - 1
+            used = s_app[k] if k >= 0 else night.base_scale
+            frac = abs(used / np.interp(float(t), tt.astype(float), ts) - 1)
+            want_t.append(t)
+            want_rms.append(np.sqrt(np.mean(rad ** 2)) * frac * 1000.0)
+            want_max.append(rad.max() * frac * 1000.0)
+    order = np.argsort(want_t, kind="stable")
+    np.testing.assert_allclose(x, (np.asarray(want_t)[order] - night.start_ns) / 3.6e12, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(err, np.asarray(want_rms)[order], rtol=1e-12)
+    np.testing.assert_allclose(err_max, np.asarray(want_max)[order], rtol=1e-12)
+    assert 150 < np.sqrt(np.mean(rad ** 2)) < 250  # RMS radius of 500 targets over a 325 mm wok
     _, reach = s["reachable"]
     _, unr = s["unreachable"]
     assert (unr >= 1).all() and (reach + unr <= 500).all() and reach.min() > 400

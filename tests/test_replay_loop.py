@@ -39,7 +39,7 @@ def test_recorded_clock_is_the_sim_clock(night):
     rec = plan.recorded_clock()
     assert rec is not None and len(rec[0]) > 100
     lt, cv = rec
-    assert cv.min() < 1.8e18 < lt.min()  # sim time (2026-12-14) vs the recorder's wall time (later)
+    assert cv.max() < lt.min() - 86400 * 10**9  # sim time (2026-12-14) vs the recorder's wall time (days later)
     assert plan.clock_at(lt[10], rec) == cv[10] and plan.clock_at(lt[10] + 1, rec) == cv[10]
     assert plan.clock_at(lt[0] - 10**9, rec) == cv[0]
     assert plan.clock_at(12345, None) == 12345

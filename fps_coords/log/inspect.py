@@ -19,16 +19,52 @@ import math
 from .reader import LogReader
 
 
-def summary(reader):
+#: Types whose CDR starts with a time (std_msgs/Header or builtin_interfaces/Time): their stamps
+#: give the log's spans and rates in *stamp* time (sim time for a simulated night).
+STAMPED_TYPES = {"sensor_msgs/msg/PointCloud2", "sensor_msgs/msg/JointState", "diagnostic_msgs/msg/DiagnosticArray",
+                 "rosgraph_msgs/msg/Clock"}
+
+
+def stamp_spans(reader):
+    """{topic: (first stamp, last stamp, count)} in ns over the positive stamps of stamped types
+    (reads every such message's first bytes: a scan of the log, no deserialisation)."""
+    from .msgdef import cdr_leading_stamp_ns
+
+    types = {t.name: t.type for t in reader.topics()}
+    wanted = [n for n, ty in types.items() if ty in STAMPED_TYPES]
+    out = {}
+    for m in reader.messages(wanted, raw=True):
+        s = cdr_leading_stamp_ns(m.message)
+        if s is None or s <= 0:
+            continue
+        lo, hi, n = out.get(m.topic, (s, s, 0))
+        out[m.topic] = (min(lo, s), max(hi, s), n + 1)
+    return out
+
+
+def summary(reader, stamps=True):
     """{'path', 'start_ns', 'end_ns', 'duration_s', 'messages', 'topics': [{name, type, count,
-    rate_hz}], 'metadata'}; rate = count / duration of the whole log."""
+    rate_hz, stamp_rate_hz}], 'metadata', 'stamp_start_ns', 'stamp_end_ns', 'stamp_duration_s'}.
+    Log time (the recorder's wall clock): rate = count / duration of the whole log. Stamp time (the
+    header stamps: sim time for a simulated night), with ``stamps``: span of every stamped topic and
+    its rate = (stamps - 1) / its own stamp span."""
     r = reader if isinstance(reader, LogReader) else LogReader(reader)
     span = (r.end_ns - r.start_ns) / 1e9 if r.start_ns is not None else 0.0
+    spans = stamp_spans(r) if stamps else {}
+
+    def stamp_rate(name):
+        lo, hi, n = spans.get(name, (0, 0, 0))
+        return (n - 1) / ((hi - lo) / 1e9) if n > 1 and hi > lo else math.nan
+
     topics = [{"name": t.name, "type": t.type, "count": t.count,
-               "rate_hz": (t.count / span if span > 0 else math.nan)} for t in r.topics()]
+               "rate_hz": (t.count / span if span > 0 else math.nan), "stamp_rate_hz": stamp_rate(t.name)}
+              for t in r.topics()]
+    s0 = min((v[0] for v in spans.values()), default=None)
+    s1 = max((v[1] for v in spans.values()), default=None)
     return {"path": r.path, "start_ns": r.start_ns, "end_ns": r.end_ns, "duration_s": span,
             "messages": sum(t["count"] for t in topics), "topics": topics, "metadata": r.metadata,
-            "damage": None if r.damage is None else str(r.damage)}
+            "damage": None if r.damage is None else str(r.damage), "stamp_start_ns": s0, "stamp_end_ns": s1,
+            "stamp_duration_s": (s1 - s0) / 1e9 if s0 is not None else math.nan}
 
 
 def format_summary(s):
@@ -37,15 +73,21 @@ def format_summary(s):
     def iso(ns):
         return "-" if ns is None else datetime.datetime.fromtimestamp(ns / 1e9, datetime.timezone.utc).isoformat()
 
-    lines = [f"file:      {s['path']}", f"start:     {iso(s['start_ns'])}", f"end:       {iso(s['end_ns'])}",
-             f"duration:  {s['duration_s']:.3f} s", f"messages:  {s['messages']}"]
+    lines = [f"file:      {s['path']}", f"start:     {iso(s['start_ns'])}   (log time: when recorded)",
+             f"end:       {iso(s['end_ns'])}", f"duration:  {s['duration_s']:.3f} s", f"messages:  {s['messages']}"]
+    if s.get("stamp_start_ns") is not None:
+        lines[4:4] = [f"stamps:    {iso(s['stamp_start_ns'])} .. {iso(s['stamp_end_ns'])}   (stamp time: "
+                      f"sim time for a simulated night)", f"           {s['stamp_duration_s']:.3f} s of stamps"]
     if s["damage"]:
         lines.append(f"DAMAGED:   {s['damage']}")
     width = max([len(t["name"]) for t in s["topics"]] + [5])
     lines.append(f"topics:    {len(s['topics'])}")
+    lines.append(f"  {'topic':<{width}}  {'count':>8}  {'log rate':>12}  {'stamp rate':>12}  type")
     for t in s["topics"]:
         rate = "-" if math.isnan(t["rate_hz"]) else f"{t['rate_hz']:.3f} Hz"
-        lines.append(f"  {t['name']:<{width}}  {t['count']:>8}  {rate:>12}  {t['type']}")
+        srate = t.get("stamp_rate_hz", math.nan)
+        srate = "-" if math.isnan(srate) else f"{srate:.4g} Hz"
+        lines.append(f"  {t['name']:<{width}}  {t['count']:>8}  {rate:>12}  {srate:>12}  {t['type']}")
     for name, data in sorted(s["metadata"].items()):
         lines.append(f"metadata {name}:")
         lines.extend(f"  {k}: {v}" for k, v in data.items())

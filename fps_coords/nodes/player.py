@@ -74,7 +74,11 @@ class Player:
         if self.clock_pub is None or self.cursor_ns is None:
             return
         if self.t0 is not None and self.plan.speed and self._next is not None:
-            self.cursor_ns = max(self.cursor_ns, self.log0 + int((time.monotonic() - self.t0) * self.plan.speed * 1e9))
+            # the log time "now" is the next item's, less the wall time still to wait for it (x speed):
+            # right across --loop passes too, where log times start again and the clock jumps back
+            due, _, _, log_ns = self._next
+            ahead = max(0.0, due - (time.monotonic() - self.t0))
+            self.cursor_ns = log_ns - int(ahead * self.plan.speed * 1e9)
         from fps_msgs_py.stamps import ns_to_stamp
 
         self.clock_pub.publish(self._Clock(clock=ns_to_stamp(self.plan.clock_at(self.cursor_ns, self.recorded))))

@@ -266,25 +266,49 @@ def wok_rows(path, *, time_ns=None, field_id=None):
             what = f"field {field_id}" if field_id is not None else f"time {time_ns} ns (UTC)"
             raise ConfigurationError(f"{path}: no robot status for {what}")
         t = chosen[0]
+        status = _decode(reader, ROBOT_STATUS, chosen[1])
+        design_id = int(status["design_id"][0]) if len(status) else -1
         latest = {}
         for m in map(_Raw._make, raw_messages(reader, [WOK_TARGETS, BORESIGHT, DESIGN_FIELD, GUIDER_EXPECTED,
                                                         GUIDER_CENTROIDS])):
             s = _stamp(m.message, m.log_time_ns)
             if m.topic == DESIGN_FIELD:
-                s = min(s, t)  # latched design: loaded once, whatever its stamp
+                # the design the robots were commanded for (contract v2: the status names it), whatever
+                # its stamp (latched: loaded once); not simply the last design of the log
+                if design_id >= 0 and int(_decode(reader, DESIGN_FIELD, m.message)["design_id"][0]) != design_id:
+                    continue
+                s = min(s, t)
             if s <= t:
                 prev = latest.get(m.topic)
                 if prev is None or s >= prev[0] or (m.topic == WOK_TARGETS and s == t):
                     if not (m.topic == WOK_TARGETS and prev is not None and prev[0] == t and s != t):
                         latest[m.topic] = (s, m.message)
         dec = {k: _columns(_decode(reader, k, v[1])) for k, v in latest.items()}
-        return WokRows(site, _columns(_decode(reader, ROBOT_STATUS, chosen[1])), dec.get(WOK_TARGETS),
+        return WokRows(site, _columns(status), dec.get(WOK_TARGETS),
                        dec.get(BORESIGHT), dec.get(DESIGN_FIELD), dec.get(GUIDER_EXPECTED),
                        dec.get(GUIDER_CENTROIDS), t)
 
 
+def field_mid_ns(path, field_id):
+    """The middle of field ``field_id``'s window in the log's figures (the plan's window when the
+    log names its plan; fps_coords.sim.summary.log_figures), or None."""
+    from ..sim.summary import log_figures
+
+    try:
+        w = log_figures(path)["windows"].get(int(field_id))
+    except (FPSError, KeyError):
+        return None
+    return None if w is None else (w[0] + w[1]) // 2
+
+
 def scene_from_log(path, *, time_ns=None, field_id=None, instrument=None):
-    """A :class:`~fps_coords.plot.scene.WokScene` from a log (see :func:`wok_rows`)."""
+    """A :class:`~fps_coords.plot.scene.WokScene` from a log (see :func:`wok_rows`). With
+    ``field_id`` and no time: the wok at the middle of the field's window (its robot status at or
+    before that instant), not the field's first update (which may be a warm-up or slew update)."""
+    if field_id is not None and time_ns is None:
+        mid = field_mid_ns(path, field_id)
+        if mid is not None:
+            return scene_from_wok_rows(wok_rows(path, time_ns=mid), path, instrument)
     return scene_from_wok_rows(wok_rows(path, time_ns=time_ns, field_id=field_id), path, instrument)
 
 
@@ -332,6 +356,7 @@ class NightData:
     metadata: dict = field(default_factory=dict)
     path: str = ""
     snapshots: dict = field(default_factory=dict)  # {field_id: WokRows} at the field's first robot status
+    figures: dict = None  # fps_coords.sim.summary.log_figures of the log (None without status / wok targets)
 
     @property
     def start_ns(self):
@@ -492,5 +517,10 @@ def read_night(path, *, status_every_s=30.0, snapshots=True):
     for d in (b, sc, st):
         d["time_ns"] = d["time_ns"].astype(np.int64)
     base = get_site(site).scale
+    figures = None
+    if counts.get(ROBOT_STATUS) and counts.get(WOK_TARGETS):  # topic names here
+        from ..sim.summary import log_figures
+
+        figures = log_figures(path)  # the per-field numbers: the same function as the fps-night summary
     return NightData(site, base, b, sc, st, radius, truth[:2] if truth else None, truth[2] if truth else "",
-                     counts, meta, str(path), snapshots)
+                     counts, meta, str(path), snapshots, figures)

@@ -1,12 +1,16 @@
 """Time plots of a night (matplotlib, Agg) from a :class:`~fps_coords.plot.logdata.NightData`.
 
-Panels, x = hours since the first stamp of the night (UTC), fields shaded alternately:
+Panels, x = hours since the first stamp of the night (UTC), the fields' windows (the plan's, when
+the log names one) shaded alternately:
 
 1. boresight altitude and parallactic angle (deg)                 gids ``altitude``, ``parallactic_angle``
 2. guider scale, ppm from the site's default scale: measured fits ``scale_measured`` (rejected fits
    ``scale_rejected``), applied ``scale_applied``, truth ``scale_truth`` (when the log has it)
-3. fibre placement error from scale (um): RMS and max over the field's targets of
-   r * |s_ref / s_applied - 1|, s_ref the truth (else the guider's measured scale)  ``placement_rms``, ``placement_max``
+3. fibre placement error from scale (um), per pipeline update in the fields' windows: RMS and max
+   over the update's targets of r * |s_used / s_truth - 1|, s_used the scale that update's wok
+   positions used -- the numbers of the night summary (fps_coords.sim.summary.log_figures), so the
+   plot, the report and the fps-night summary agree; a log without robot status / wok targets: per
+   guider fit, r * |s_ref / s_applied - 1| (s_ref the truth, else the measured scale)  ``placement_rms``, ``placement_max``
 4. reachable targets (robots on target) per robot-status update   ``reachable``, ``unreachable``, ``collision``
 
 :func:`night_series` gives the plotted arrays (so tests compare them with the input).
@@ -56,22 +60,35 @@ def night_series(night, field_id=None):
     else:
         ref = meas
         out["truth_note"] = "no truth in the log: placement error vs the guider's measured scale"
-    fids = np.asarray(s["field_id"])[ms]
-    rms_r = np.array([night.field_radius.get(int(f), (np.nan, np.nan))[0] for f in fids], float)
-    max_r = np.array([night.field_radius.get(int(f), (np.nan, np.nan))[1] for f in fids], float)
-    frac = np.abs(ref / appl - 1.0)
-    out["placement_rms"] = (hours(ts), rms_r * frac * 1000.0)
-    out["placement_max"] = (hours(ts), max_r * frac * 1000.0)
+    if night.figures is not None:
+        # the summary's own per-update numbers (fps_coords.sim.summary.log_figures): one truth
+        fs = [f for f in night.figures["summary"]["fields"] if not f["skipped"]
+              and (field_id is None or f["field_id"] == field_id)]
+        cat = lambda k, dt: np.concatenate([f[k] for f in fs]).astype(dt) if fs else np.zeros(0, dt)  # noqa: E731
+        tp = cat("placement_t_ns", np.int64)
+        out["placement_rms"] = (hours(tp), cat("placement_rms_um", float))
+        out["placement_max"] = (hours(tp), cat("placement_max_um", float))
+    else:
+        fids = np.asarray(s["field_id"])[ms]
+        rms_r = np.array([night.field_radius.get(int(f), (np.nan, np.nan))[0] for f in fids], float)
+        max_r = np.array([night.field_radius.get(int(f), (np.nan, np.nan))[1] for f in fids], float)
+        frac = np.abs(ref / appl - 1.0)
+        out["placement_rms"] = (hours(ts), rms_r * frac * 1000.0)
+        out["placement_max"] = (hours(ts), max_r * frac * 1000.0)
     for k in ("reached", "unreachable", "collision"):
         out["reachable" if k == "reached" else k] = (hours(st["time_ns"][mt]), np.asarray(st[k], float)[mt])
     return out
 
 
 def _field_spans(night, field_id=None):
-    """[(field_id, h0, h1)] from the boresight stamps."""
+    """[(field_id, h0, h1)]: the fields' windows of the log's figures (the plan's, see
+    fps_coords.sim.summary.log_figures), else from the boresight stamps."""
     b = night.boresight
     t0 = night.start_ns
     out = []
+    if night.figures is not None:
+        return [(f, (w0 - t0) / 3.6e12, (w1 - t0) / 3.6e12) for f, (w0, w1) in night.figures["windows"].items()
+                if field_id is None or f == field_id]
     for f in night.field_ids():
         if field_id is not None and f != field_id:
             continue

@@ -35,7 +35,12 @@ def _iso(ns):
 
 
 def summary_rows(night):
-    """Per-field summary dicts (and a last one, field "all"), from a NightData."""
+    """Per-field summary dicts (and a last one, field "all"), from a NightData. With the log's
+    figures (fps_coords.sim.summary.log_figures: the fps-night summary's function) every count,
+    window and placement error is that summary's; otherwise (a log without robot status or wok
+    targets) the rows are computed from the plotted series."""
+    if night.figures is not None:
+        return figure_rows(night)
     from .night import night_series
 
     rows = []
@@ -66,6 +71,52 @@ def summary_rows(night):
     return rows
 
 
+def figure_rows(night):
+    """The report's rows from the log's figures: the night summary's per-field numbers, plus the
+    altitude range and the guider fits inside each field's window (from the night's series)."""
+    s = night.figures["summary"]
+    b, sc = night.boresight, night.scale
+    rows = []
+    done = [f for f in s["fields"] if not f["skipped"]]
+    for f in done + [None]:
+        if f is None:
+            mb = np.zeros(len(b["time_ns"]), bool)
+            ms = np.zeros(len(sc["time_ns"]), bool)
+            for g in done:
+                mb |= (b["time_ns"] >= g["start_ns"]) & (b["time_ns"] <= g["end_ns"])
+                ms |= (sc["time_ns"] >= g["start_ns"]) & (sc["time_ns"] <= g["end_ns"])
+            t0 = min((g["start_ns"] for g in done), default=None)
+            t1 = max((g["end_ns"] for g in done), default=None)
+        else:
+            mb = (b["time_ns"] >= f["start_ns"]) & (b["time_ns"] <= f["end_ns"]) & (b["field_id"] == f["field_id"])
+            ms = (sc["time_ns"] >= f["start_ns"]) & (sc["time_ns"] <= f["end_ns"])
+            t0, t1 = f["start_ns"], f["end_ns"]
+        pick = done if f is None else [f]
+        num = lambda k, agg: agg([g[k] for g in pick]) if pick else 0  # noqa: E731
+        place = [g["placement_um_max"] for g in pick if np.isfinite(g["placement_um_max"])]
+        rows.append(dict(
+            field="all" if f is None else str(f["field_id"]),
+            design="" if f is None else str(f["design_id"]),
+            start=_iso(t0) if t0 is not None else "", end=_iso(t1) if t1 is not None else "",
+            hours=f"{(t1 - t0) / 3.6e12:.2f}" if t0 is not None else "",
+            alt=f"{np.min(b['alt'][mb]):.1f} .. {np.max(b['alt'][mb]):.1f}" if mb.any() else "",
+            updates=str(num("updates", sum)), targets=str(num("targets", max)),
+            placed=str(num("placed_min", min)), unreachable=str(num("unreachable_max", max)),
+            outside=str(num("outside_max", max)), collision=str(num("lost_max", max)),
+            fits=f"{int(np.sum(sc['accepted'][ms]))} / {int(ms.sum())}",
+            err_ppm=f"{f['scale_err_ppm_last']:.2f}" if f is not None and np.isfinite(f["scale_err_ppm_last"]) else "",
+            placement_um=f"{max(place):.3f}" if place else "",
+        ))
+    return rows
+
+
+_FIGURE_COLUMNS = (("field", "field"), ("design", "design"), ("start", "window start (UTC)"),
+                   ("end", "window end (UTC)"), ("hours", "hours"), ("alt", "altitude (deg)"), ("updates", "updates"),
+                   ("targets", "targets"), ("placed", "placed (min)"), ("unreachable", "unreachable (max)"),
+                   ("outside", "outside field (max)"), ("collision", "lost to collision (max)"),
+                   ("fits", "accepted / guider fits"), ("err_ppm", "guider error at the end (ppm)"),
+                   ("placement_um", "placement error from scale, max (um)"))
+
 _COLUMNS = (("field", "field"), ("start", "start (UTC)"), ("end", "end (UTC)"), ("hours", "hours"),
             ("alt", "altitude (deg)"), ("fits", "accepted / guider fits"), ("applied_ppm", "mean applied scale (ppm)"),
             ("placement_um", "placement error from scale, median / max RMS (um)"),
@@ -74,12 +125,13 @@ _COLUMNS = (("field", "field"), ("start", "start (UTC)"), ("end", "end (UTC)"), 
 
 
 def _table(rows):
+    columns = _FIGURE_COLUMNS if rows and "updates" in rows[0] else _COLUMNS
     head = "".join(f"<th class='l'>{html.escape(t)}</th>" if k == "field" else f"<th>{html.escape(t)}</th>"
-                   for k, t in _COLUMNS)
+                   for k, t in columns)
     body = []
     for r in rows:
         cells = "".join(f"<td class='l'>{html.escape(r[k])}</td>" if k == "field" else f"<td>{html.escape(r[k])}</td>"
-                        for k, _ in _COLUMNS)
+                        for k, _ in columns)
         body.append(f"<tr>{cells}</tr>")
     return f"<table id='summary'><tr>{head}</tr>{''.join(body)}</table>"
 
@@ -104,15 +156,22 @@ def build_report(path, *, wok_per_field=True, dpi=80):
         parts.append(f"<p class='note'>Truth: {html.escape(night.truth_source)}.</p>")
     parts += ["<h2>Night</h2>", f"<img id='night_all' alt='night' src='{png_data_uri(draw_night(night), dpi)}'>"]
     instrument = None
-    if night.snapshots:
+    if night.snapshots or night.figures is not None:
         from ..instrument import Instrument
 
         instrument = Instrument(night.site)
-    for f in night.field_ids():
+    windows = night.figures["windows"] if night.figures is not None else {}
+    for f in (list(windows) if windows else night.field_ids()):
         parts.append(f"<h2 id='field_{f}'>Field {f}</h2>")
-        if wok_per_field and f in night.snapshots:
+        if wok_per_field and (f in windows or f in night.snapshots):
             try:
-                scene = scene_from_wok_rows(night.snapshots[f], path, instrument)
+                if f in windows:  # the wok at the middle of the field's window (as fps-plot wok --field)
+                    from .logdata import wok_rows
+
+                    rows = wok_rows(path, time_ns=(windows[f][0] + windows[f][1]) // 2)
+                else:
+                    rows = night.snapshots[f]
+                scene = scene_from_wok_rows(rows, path, instrument)
                 parts.append(f"<img id='wok_{f}' alt='wok of field {f}' "
                              f"src='{png_data_uri(draw_wok(scene, figsize=(12, 9.5)), dpi)}'>")
             except Exception as exc:  # one bad field must not lose the whole report

@@ -33,20 +33,20 @@ class NightSummary:
             rows = WOK_TARGETS.from_msg(msg)
             good = (rows["flags"] == 0)
             r = np.hypot(rows["x_wok"][good], rows["y_wok"][good])
-            # setdefault: the first message of a stamp is the update; the field node re-projects a new
-            # design's targets at the old boresight's stamp (its field id is the old one) -- not an update
-            self.wok.setdefault(stamp_to_ns(msg.header.stamp), (
+            # contract v2: one wok table per update (fps-log audit checks it)
+            self.wok[stamp_to_ns(msg.header.stamp)] = (
                 int(rows["field_id"][0]) if len(rows) else -1, len(rows),
                 int(np.count_nonzero(rows["flags"] & int(WokTargetFlags.OUTSIDE_FIELD_MODEL))),
-                float(r.max()) if len(r) else 0.0))
+                float(r.max()) if len(r) else 0.0, float(np.sqrt(np.mean(r * r))) if len(r) else 0.0)
         elif topic == ROBOT_STATUS.name:
             rows = ROBOT_STATUS.from_msg(msg)
             f = rows["flags"]
-            self.status.setdefault(stamp_to_ns(msg.header.stamp), (
+            self.status[stamp_to_ns(msg.header.stamp)] = (
                 int(rows["field_id"][0]) if len(rows) else -1,
                 int(np.count_nonzero((f == 0) & (rows["catalog_id"] >= 0))),
                 int(np.count_nonzero(f & int(RobotFlags.UNREACHABLE))),
-                int(np.count_nonzero(f & int(RobotFlags.COLLISION_FALLBACK)))))
+                int(np.count_nonzero(f & int(RobotFlags.COLLISION_FALLBACK))),
+                int(rows["design_id"][0]) if len(rows) else -1)
         elif topic == GUIDER_SCALE.name:
             row = GUIDER_SCALE.from_msg(msg)[0]
             self.scale[stamp_to_ns(msg.header.stamp)] = (int(row["field_id"]), float(row["applied_scale"]),
@@ -86,17 +86,24 @@ class NightSummary:
             ticks = range(s.start_ns, s.end_ns, int(period_ns)) if period_ns else st
             gaps = [t for t in ticks if t not in self.command_stamps]
             # placement error: the scale used for the wok at t is the guider's last applied before t
-            place_um = []
+            place_um, place_rms_um = [], []
             for t in wk:
                 k = np.searchsorted(sc_t, t) - 1
                 used = sc_v[k] if k >= 0 else truth.base
-                place_um.append(abs(used / float(truth.scale(t)) - 1.0) * self.wok[t][3] * 1e3)
+                frac = abs(used / float(truth.scale(t)) - 1.0)
+                place_um.append(frac * self.wok[t][3] * 1e3)
+                place_rms_um.append(frac * self.wok[t][4] * 1e3)
+            worst = int(np.nanargmax(place_um)) if place_um and np.isfinite(place_um).any() else None
             e = [(self.scale[t][1] / float(truth.scale(t)) - 1.0) * 1e6 for t in sc]
             err_t += sc
             err_ppm += e
             fields.append(dict(
                 name=s.field.name, field_id=fid, skipped=False, start_ns=s.start_ns, end_ns=s.end_ns,
                 n_exposures=s.n_exposures, note=s.note, updates=len(st), no_command=len(gaps), no_command_ns=gaps,
+                design_id=self.status[st[-1]][4] if st else -1, guider_iterations=len(sc),
+                placement_t_ns=np.array(wk, np.int64), placement_max_um=np.array(place_um, float),
+                placement_rms_um=np.array(place_rms_um, float),
+                placement_um_max_ns=wk[worst] if worst is not None else None,
                 targets=self.wok[wk[-1]][1] if wk else 0,
                 placed_min=min(placed) if placed else 0, placed_last=placed[-1] if placed else 0,
                 unreachable_max=max((self.status[t][2] for t in st), default=0),
@@ -112,7 +119,8 @@ class NightSummary:
         return dict(fields=fields, observed=sum(not f["skipped"] for f in fields),
                     skipped=sum(f["skipped"] for f in fields), updates=len(self.status),
                     guider_iterations=len(err), scale_error_t_ns=np.array(err_t, np.int64), scale_error_ppm=err,
-                    converged_after=conv, no_command=sum(len(f.get("no_command_ns", ())) for f in fields),
+                    converged_after=conv, converged_at_ns=int(err_t[conv]) if conv is not None and err_t else None,
+                    no_command=sum(len(f.get("no_command_ns", ())) for f in fields),
                     max_error_after_convergence_ppm=float(np.max(np.abs(err[conv:]))) if conv is not None else float("nan"),
                     placement_um_max=max((f.get("placement_um_max", 0.0) for f in fields
                                           if not f["skipped"] and np.isfinite(f["placement_um_max"])), default=0.0))
@@ -139,6 +147,25 @@ def scale_error_table(summary, hours=1.0):
         m = (h >= b * hours) & (h < (b + 1) * hours)
         if m.any():
             out.append((b * hours, int(m.sum()), float(np.median(np.abs(e[m]))), float(np.max(np.abs(e[m])))))
+    return out
+
+
+def placement_notes(summary):
+    """Where a field's largest placement error comes from when it is before the guider converged
+    (the night's first field: its first update uses the warm-up's scale, still ~200 ppm off)."""
+    from .plan import iso
+
+    out = []
+    conv_t = summary.get("converged_at_ns")
+    for f in summary["fields"]:
+        t = None if f["skipped"] else f.get("placement_um_max_ns")
+        if t is None:
+            continue
+        if conv_t is None or t < conv_t:
+            k = int(np.searchsorted(f["placement_t_ns"], t)) + 1
+            when = f"iteration {summary['converged_after']} at {iso(conv_t)[11:19]}" if conv_t is not None else "never"
+            out.append(f"placement: field {f['name']}'s max {f['placement_um_max']:.2f} um is at {iso(t)[11:19]} "
+                       f"(its update {k}), before the guider converged ({when})")
     return out
 
 
@@ -175,7 +202,85 @@ def format_summary(summary, plan, wall_s=None):
         lines.append(f"  hour {h:4.1f}: {n:6d} iterations, median |err| {med:7.2f} ppm, max {mx:8.2f} ppm")
     lines.append(f"fibre placement error from the scale error (|scale used / truth - 1| x max target radius): "
                  f"max {summary['placement_um_max']:.3f} um (per-field max and RMS above)")
+    lines += placement_notes(summary)
     if wall_s is not None:
         span = sum(f["end_ns"] - f["start_ns"] for f in summary["fields"] if not f["skipped"]) / 1e9
         lines.append(f"wall time {wall_s:.1f} s for {span / 3600:.2f} h observed: speed-up {span / max(wall_s, 1e-9):.0f}x")
     return lines
+
+
+# --------------------------------------------------------------------------- one truth for the numbers
+
+
+class TableTruth:
+    """A truth given as a table (times ns, scales) -- a log's /fps/sim/truth or metadata record --
+    with the ``base`` (site default) scale; NaN everywhere when there is no table."""
+
+    def __init__(self, base, table=None):
+        self.base = float(base)
+        self.table = None if table is None else (np.asarray(table[0], float), np.asarray(table[1], float))
+
+    def scale(self, t_ns):
+        if self.table is None or not len(self.table[0]):
+            return float("nan")
+        return float(np.interp(float(t_ns), *self.table))
+
+
+class Window:
+    """A field's window when the log names no plan: the span of its robot status stamps."""
+
+    def __init__(self, field_id, start_ns, end_ns):
+        import types
+
+        self.field = types.SimpleNamespace(name=str(field_id), field_id=int(field_id))
+        self.start_ns, self.end_ns = int(start_ns), int(end_ns)
+        self.n_exposures, self.note, self.skipped, self.reason = 0, "", False, ""
+
+
+def log_figures(path):
+    """The per-field figures of a night log -- the **one** function behind the ``fps-night``
+    summary, the report's table, the night plot's field windows and placement error, and
+    ``fps-plot wok``'s default time. Returns dict(summary=NightSummary.finish(...), slots, plan,
+    windows={field_id: (start_ns, end_ns)}, source).
+
+    Field windows come from the plan the log's metadata names (``fps-night`` records it, with the
+    boresight rate it ran at), the truth from the plan; a log without a loadable plan gets windows
+    from its robot status stamps (first to last of each field) and the truth from the log
+    (/fps/sim/truth or a metadata record), if any."""
+    import os
+
+    from ..log.reader import LogReader
+    from ..sites import get_site
+
+    with LogReader(path) as reader:
+        meta = reader.metadata.get("recording", {})
+        summary = NightSummary().feed(reader.messages(topics=TOPICS))
+        plan = slots = None
+        plan_path = meta.get("plan", "")
+        if plan_path.endswith((".yaml", ".yml")) and os.path.exists(plan_path):
+            from .plan import load_plan
+
+            try:
+                plan = load_plan(plan_path)
+                rate = float(meta["rate_hz"]) if meta.get("rate_hz") else None
+                slots = plan.schedule(rate)
+                period = plan.period_ns  # schedule() took the recorded rate
+            except Exception:  # noqa: BLE001 - a plan that no longer loads: fall back to the log's own windows
+                plan = slots = None
+        if plan is not None:
+            truth, source = plan.truth, f"plan {plan_path}"
+        else:
+            from ..plot.logdata import _truth_from_topic, site_of, truth_from_metadata
+
+            counts = {t.name: t.count for t in reader.topics()}
+            table = truth_from_metadata(reader.metadata) or _truth_from_topic(reader, counts)
+            truth = TableTruth(get_site(site_of(reader)).scale, table[:2] if table else None)
+            by = {}
+            for t, v in sorted(summary.status.items()):
+                if v[0] >= 0 and t > 0:
+                    by.setdefault(v[0], []).append(t)
+            slots = [Window(f, ts[0], ts[-1]) for f, ts in sorted(by.items(), key=lambda kv: kv[1][0])]
+            period, source = None, "robot status stamps (the log names no plan)"
+    fin = summary.finish(slots, truth, period_ns=period)
+    windows = {f["field_id"]: (f["start_ns"], f["end_ns"]) for f in fin["fields"] if not f["skipped"]}
+    return dict(summary=fin, slots=slots, plan=plan, windows=windows, source=source)
