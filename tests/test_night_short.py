@@ -32,8 +32,10 @@ def runs(tmp_path_factory):
     out = []
     for compose in (False, False, True):  # two runs as processes (reproducibility), one composed
         d = tmp_path_factory.mktemp("compose" if compose else "processes")
+        lines = []
         out.append(run_night(SHORT, compose=compose, output=str(d / "night.mcap"), keep_commands=True,
-                             log=lambda line: None))
+                             log=lines.append))
+        out[-1]["driver_lines"] = lines
     return out
 
 
@@ -44,7 +46,7 @@ def test_short_night_completes_and_is_recorded(runs):
         s = res["summary"]
         assert s["observed"] == 2 and s["skipped"] == 0
         for f in s["fields"]:
-            assert f["updates"] == 120 and f["targets"] == 500 and f["outside_max"] == 0
+            assert f["updates"] == 120 and f["targets"] == 500 and f["outside_max"] == 0, (f, res["driver_lines"])
             assert f["placed_min"] + f["unreachable_max"] + f["lost_max"] >= 490
         with LogReader(res["output"]) as r:
             counts = {t.name: t.count for t in r.topics()}

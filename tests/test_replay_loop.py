@@ -59,12 +59,10 @@ def test_replay_loop_is_answered_again_after_the_clock_jumps_back(night):
             env=child_environment(), start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
         def repeated():
+            # distinct stamps commanded in two passes (the first boresights of a pass can arrive before
+            # the clock's jump back and be refused as stale: not every stamp is answered in every pass)
             stamps = [stamp_to_ns(m.header.stamp) for m in probe.msgs[ROBOT_COMMANDS.name]]
-            first = {}
-            for k, s in enumerate(stamps):
-                first.setdefault(s, k)
-            # stamps answered again after a later stamp was: a second pass
-            return sum(1 for k, s in enumerate(stamps) if first[s] < k) >= 20
+            return len({s for s in stamps if stamps.count(s) >= 2}) >= 20
 
         probe.spin_until(repeated, 90, "the second pass of the loop to be commanded")
     finally:
