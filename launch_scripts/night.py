@@ -40,7 +40,12 @@ def first_design_id(path):
     return int(design_columns(path)[0]["design_id"])
 
 
-def suite_parameters(plan, slots, rate_hz=None):
+#: Lockstep: the field node waits this long (wall s) for the guider's answer to the previous update,
+#: so the scale in force depends on the stamps only and reruns are identical (0 in real time).
+LOCKSTEP_SCALE_WAIT_S = 5.0
+
+
+def suite_parameters(plan, slots, rate_hz=None, lockstep=True):
     """{node: {param: value}} of the simulation nodes for ``plan`` (sim time, site, truth)."""
     first = next(s for s in slots if not s.skipped)
     site = plan.site.name
@@ -51,7 +56,7 @@ def suite_parameters(plan, slots, rate_hz=None):
                   "altitude_limit": float(plan.altitude_limit), "field_id": first.field.field_id,
                   "design_id": first_design_id(first.design_file),
                   "ra": first.field.ra, "dec": first.field.dec, "position_angle": first.field.position_angle},
-        field={**common, "site": site},
+        field={**common, "site": site, "scale_wait_s": LOCKSTEP_SCALE_WAIT_S if lockstep else 0.0},
         robot={**common, "site": site},
         guider={**common, "site": site},
         camera={**common, "site": site, "after_wok": True, **plan.truth.camera_parameters()},
@@ -103,7 +108,7 @@ def run_night(plan_path, *, speed=None, compose=False, output=None, rate_hz=None
     if not any(not s.skipped for s in slots):
         raise PlanError(f"{plan.path}: no field of the plan can be observed")
     plan.prepare_designs(slots, workdir)
-    params = suite_parameters(plan, slots, rate_hz)
+    params = suite_parameters(plan, slots, rate_hz, lockstep=speed is None)
 
     configure_ros_environment()
     from fps_coords.sim.driver import NightDriver, NightInterrupted

@@ -48,7 +48,9 @@ def test_recorded_clock_is_the_sim_clock(night):
 @pytest.mark.slow
 def test_replay_loop_is_answered_again_after_the_clock_jumps_back(night):
     probe = Probe()
-    suite = launch(["field", "robot"], {"field": {"use_sim_time": True}, "robot": {"use_sim_time": True}})
+    # scale_wait_s as in the lockstep night that made the log, so every pass is the same
+    suite = launch(["field", "robot"], {"field": {"use_sim_time": True, "scale_wait_s": 5.0},
+                                        "robot": {"use_sim_time": True}})
     player = None
     try:
         probe.spin_until(lambda: probe.node.count_publishers(ROBOT_COMMANDS.name) >= 1

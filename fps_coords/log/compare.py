@@ -189,6 +189,7 @@ def compare(path, tolerance_deg=1e-9, *, timeout_s=30.0, params=None, resend_s=1
               if t != BORESIGHT.name or last_of[cdr_leading_stamp_ns(d)] == k]
     site = reader.metadata.get("recording", {}).get("site", "APO")
     node_params = {n: {"use_sim_time": True, "site": site, **(params or {}).get(n, {})} for n in ("field", "robot")}
+    node_params["field"].setdefault("scale_wait_s", 5.0)  # the replayed scales may trail their boresights
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)

@@ -34,7 +34,7 @@ class FieldNode(FPSNode):
         inst = self.declare_instrument()
         self.declare("scale_min", 0.99, positive, "lowest plausible guider scale")
         self.declare("scale_max", 1.01, positive, "highest plausible guider scale")
-        self.declare("scale_wait_s", 5.0, lambda v: finite(v) and v >= 0,
+        self.declare("scale_wait_s", 0.0, lambda v: finite(v) and v >= 0,
                      "wall seconds a boresight may wait for the guider scale of the previous one (0: never)")
         self.declare_freshness(watched=("boresight",))
         self.logic = FieldLogic(inst)
