@@ -78,6 +78,7 @@ def test_report_table_is_the_summary(night):
         assert int(r["placed"]) == f["placed_min"] and int(r["unreachable"]) == f["unreachable_max"]
         assert int(r["outside"]) == f["outside_max"] and int(r["collision"]) == f["lost_max"]
         assert float(r["placement_um"]) == pytest.approx(f["placement_um_max"], abs=5e-4)
+        assert r["fits"] == f"{f['guider_iterations']} / {f['guider_iterations']}"  # every fit of the field accepted
     assert int(rows["all"]["updates"]) == sum(f["updates"] for f in fields(fig["summary"]))
     html = build_report(res["output"], wok_per_field=False)
     for f in fields(fig["summary"]):

@@ -83,13 +83,13 @@ def figure_rows(night):
             mb = np.zeros(len(b["time_ns"]), bool)
             ms = np.zeros(len(sc["time_ns"]), bool)
             for g in done:
-                mb |= (b["time_ns"] >= g["start_ns"]) & (b["time_ns"] <= g["end_ns"])
-                ms |= (sc["time_ns"] >= g["start_ns"]) & (sc["time_ns"] <= g["end_ns"])
+                mb |= (b["time_ns"] >= g["start_ns"]) & (b["time_ns"] <= g["end_ns"]) & (b["field_id"] == g["field_id"])
+                ms |= (sc["time_ns"] >= g["start_ns"]) & (sc["time_ns"] <= g["end_ns"]) & (sc["field_id"] == g["field_id"])
             t0 = min((g["start_ns"] for g in done), default=None)
             t1 = max((g["end_ns"] for g in done), default=None)
         else:
             mb = (b["time_ns"] >= f["start_ns"]) & (b["time_ns"] <= f["end_ns"]) & (b["field_id"] == f["field_id"])
-            ms = (sc["time_ns"] >= f["start_ns"]) & (sc["time_ns"] <= f["end_ns"])
+            ms = (sc["time_ns"] >= f["start_ns"]) & (sc["time_ns"] <= f["end_ns"]) & (sc["field_id"] == f["field_id"])
             t0, t1 = f["start_ns"], f["end_ns"]
         pick = done if f is None else [f]
         num = lambda k, agg: agg([g[k] for g in pick]) if pick else 0  # noqa: E731
