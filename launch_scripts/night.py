@@ -59,7 +59,7 @@ def suite_parameters(plan, slots, rate_hz=None, lockstep=True):
         field={**common, "site": site, "scale_wait_s": LOCKSTEP_SCALE_WAIT_S if lockstep else 0.0},
         robot={**common, "site": site},
         guider={**common, "site": site},
-        camera={**common, "site": site, "after_wok": True, **plan.truth.camera_parameters()},
+        camera={**common, "site": site, **plan.truth.camera_parameters()},
     )
 
 

@@ -4,15 +4,14 @@ Parameters: ``site``; ``true_scale`` (0 = the site's default), ``rotation`` (deg
 ``offset_y`` (mm, in the wok), ``noise_pix`` (Gaussian centroid noise, pixels), ``seed``;
 ``truth_time_s`` / ``truth_scale`` (optional table: a true scale varying with time, Unix seconds,
 interpolated; overrides ``true_scale``, used by the night simulator). The noise of each exposure
-is seeded by (seed, stamp), so a rerun gives the same centroids. ``after_wok`` (default false):
-hold each exposure's centroids until the wok targets of the same stamp are published (the field
-node has then used the previous guider scale: the night simulator's loop is deterministic). On
-every boresight it publishes GUIDER_CENTROIDS stamped with the boresight's stamp: the library's
+is seeded by (seed, stamp), so a rerun gives the same centroids. (No hold for the field node is
+needed: the field node uses the scale stamped before a boresight, joined by stamp -- contract v2.)
+On every boresight it publishes GUIDER_CENTROIDS stamped with the boresight's stamp: the library's
 wok positions at the true scale, rotated and offset, then wok -> guide pixels, plus noise.
 """
 
 from fps_msgs_py import MessageError
-from fps_msgs_py.topics import BORESIGHT, DESIGN_GUIDE_STARS, GUIDER_CENTROIDS, WOK_TARGETS
+from fps_msgs_py.topics import BORESIGHT, DESIGN_GUIDE_STARS, GUIDER_CENTROIDS
 
 from ..errors import FPSError
 from ._ros import FPSNode, finite, header_ns, non_negative, run
@@ -31,7 +30,6 @@ class CameraNode(FPSNode):
         self.declare("seed", 0, lambda v: isinstance(v, int) and v >= 0, "noise seed")
         self.declare("truth_time_s", [0.0], lambda v: all(finite(x) for x in v), "true scale table: Unix s")
         self.declare("truth_scale", [0.0], lambda v: all(finite(x) for x in v), "true scale table: scales")
-        self.declare("after_wok", False, lambda v: isinstance(v, bool), "publish after the wok targets of the stamp")
         self.declare_freshness(watched=("boresight",))
         self.field = FieldLogic(inst)
         self.model = CameraModel(inst, true_scale=self.param("true_scale") or None, rotation=self.param("rotation"),
@@ -44,20 +42,7 @@ class CameraNode(FPSNode):
         self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_guide_stars,
                                  DESIGN_GUIDE_STARS.qos)
         self.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, self.on_boresight, BORESIGHT.qos)
-        self.held, self.wok_seen = {}, []
-        if self.param("after_wok"):
-            self.create_subscription(WOK_TARGETS.msg_type, WOK_TARGETS.name, self.on_wok, WOK_TARGETS.qos, raw=True)
 
-    def on_wok(self, data):
-        from rclpy.serialization import deserialize_message
-
-        from fps_msgs_py.stamps import stamp_to_ns
-
-        # only the header is needed; the stamp is at the start of the CDR
-        t = stamp_to_ns(deserialize_message(data, WOK_TARGETS.msg_type).header.stamp)
-        self.wok_seen = (self.wok_seen + [t])[-64:]
-        if t in self.held:
-            self.pub.publish(self.held.pop(t))
 
     def _table(self):
         ts, sc = list(self.param("truth_time_s")), list(self.param("truth_scale"))
@@ -88,13 +73,7 @@ class CameraNode(FPSNode):
         except (MessageError, FPSError) as exc:
             self.problem("bad_boresight", f"ignored boresight: {exc}")
             return
-        msg = GUIDER_CENTROIDS.to_msg(cols, t)
-        if self.param("after_wok") and t not in self.wok_seen:
-            self.held[t] = msg
-            while len(self.held) > 16:
-                self.held.pop(min(self.held))
-            return
-        self.pub.publish(msg)
+        self.pub.publish(GUIDER_CENTROIDS.to_msg(cols, t))
 
 
 def main(args=None):
