@@ -60,3 +60,22 @@ class Probe:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
+
+
+def assert_night_exited_cleanly(res, tail_lines=40):
+    """Every process of a ``run_night`` result exited 0; otherwise fail naming each process and
+    its exit code, with the tail of the night's node log (``<output>.designs/nodes.log``), so a
+    red CI run says which node failed and why."""
+    codes = res.get("codes") or {}
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if codes and not bad:
+        return
+    tail = ""
+    out = res.get("output")
+    if out:
+        path = os.path.join(os.path.splitext(os.path.abspath(out))[0] + ".designs", "nodes.log")
+        if os.path.exists(path):
+            with open(path, encoding="utf-8", errors="replace") as fh:
+                tail = "".join(fh.readlines()[-tail_lines:])
+    raise AssertionError(f"processes exited non-zero: {bad or 'no exit codes at all'} (all: {codes})\n"
+                         f"--- last {tail_lines} lines of the node log ---\n{tail}")

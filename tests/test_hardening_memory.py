@@ -15,7 +15,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from nodes_helpers import ROOT  # noqa: E402
+from nodes_helpers import ROOT, assert_night_exited_cleanly  # noqa: E402
 from test_hardening_faults import run_night_with  # noqa: E402
 
 APO = os.path.join(ROOT, "config", "plans", "apo_2026-12-14.yaml")
@@ -55,7 +55,7 @@ def test_no_memory_growth_over_a_whole_night(tmp_path):
     wall0 = time.monotonic()
     res = run_night_with(APO, tmp_path, rate_hz=RATE_HZ, watch=sample)
     wall = time.monotonic() - wall0
-    assert res["codes"] and all(c == 0 for c in res["codes"].values()), res["codes"]
+    assert_night_exited_cleanly(res)
     assert not res["gaps"], res["gaps"]
     series = res["watch"]
     assert set(series) == {"design", "pointing", "field", "robot", "guider", "camera", "recorder"}, sorted(series)

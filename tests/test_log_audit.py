@@ -12,7 +12,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from nodes_helpers import ROOT  # noqa: E402
+from nodes_helpers import ROOT, assert_night_exited_cleanly  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 
 from fps_coords.log.audit import audit  # noqa: E402
@@ -31,7 +31,7 @@ SHORT = os.path.join(ROOT, "config", "plans", "short_apo.yaml")
 def night(tmp_path_factory):
     d = tmp_path_factory.mktemp("audit")
     res = run_night(SHORT, output=str(d / "night.mcap"), log=lambda line: None)
-    assert all(c == 0 for c in res["codes"].values()), res["codes"]
+    assert_night_exited_cleanly(res)
     return res["output"]
 
 

@@ -12,7 +12,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from nodes_helpers import ROOT  # noqa: E402
+from nodes_helpers import ROOT, assert_night_exited_cleanly  # noqa: E402
 
 from fps_coords.log.audit import audit  # noqa: E402
 from fps_coords.log.compare import compare_offline  # noqa: E402
@@ -40,7 +40,7 @@ def test_plan_audits_clean_compares_to_zero_and_reruns_identically(plan, tmp_pat
         res = run_night(os.path.join(PLANS, plan), rate_hz=rate, output=out, keep_commands=True,
                         workdir=str(tmp_path / "designs"), log=lambda line: None)
         night_s = time.monotonic() - w0
-        assert all(c == 0 for c in res["codes"].values()), res["codes"]
+        assert_night_exited_cleanly(res)
         s = res["summary"]
         assert s["skipped"] == 0 and s["no_command"] == 0, s["fields"]
         a = audit(out)

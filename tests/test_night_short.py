@@ -14,7 +14,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from nodes_helpers import ROOT  # noqa: E402
+from nodes_helpers import ROOT, assert_night_exited_cleanly  # noqa: E402
 
 from fps_coords.log.audit import audit  # noqa: E402
 from fps_coords.log.compare import compare_offline  # noqa: E402
@@ -41,7 +41,7 @@ def runs(tmp_path_factory):
 
 def test_short_night_completes_and_is_recorded(runs):
     for res in runs:
-        assert res["codes"] and all(c == 0 for c in res["codes"].values()), res["codes"]
+        assert_night_exited_cleanly(res)
         assert "recorder" in res["codes"] and not res["interrupted"]
         s = res["summary"]
         assert s["observed"] == 2 and s["skipped"] == 0

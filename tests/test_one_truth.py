@@ -11,7 +11,7 @@ import pytest
 pytest.importorskip("matplotlib")
 rclpy = pytest.importorskip("rclpy")
 
-from nodes_helpers import ROOT  # noqa: E402
+from nodes_helpers import ROOT, assert_night_exited_cleanly  # noqa: E402
 
 from fps_coords.log.inspect import summary as inspect_summary  # noqa: E402
 from fps_coords.plot.logdata import read_night, scene_from_log  # noqa: E402
@@ -30,7 +30,7 @@ KEYS = ("field_id", "start_ns", "end_ns", "updates", "targets", "placed_min", "u
 def night(tmp_path_factory):
     d = tmp_path_factory.mktemp("truth")
     res = run_night(PLAN, output=str(d / "night.mcap"), log=lambda line: None)
-    assert all(c == 0 for c in res["codes"].values()), res["codes"]
+    assert_night_exited_cleanly(res)
     return res, log_figures(res["output"]), read_night(res["output"])
 
 

@@ -14,7 +14,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from nodes_helpers import ROOT, Probe  # noqa: E402
+from nodes_helpers import ROOT, Probe, assert_night_exited_cleanly  # noqa: E402
 
 from fps_coords.log.player import PlaybackPlan  # noqa: E402
 from fps_msgs_py.joints import joint_state_to_angles  # noqa: E402
@@ -30,7 +30,7 @@ SHORT = os.path.join(ROOT, "config", "plans", "short_apo.yaml")
 def night(tmp_path_factory):
     d = tmp_path_factory.mktemp("loop")
     res = run_night(SHORT, output=str(d / "night.mcap"), log=lambda line: None)
-    assert all(c == 0 for c in res["codes"].values()), res["codes"]
+    assert_night_exited_cleanly(res)
     return res["output"]
 
 
