@@ -17,7 +17,7 @@ The inverse has two methods:
   (5.7 mas, 0.5 um) at LCO BOSS at the field edge.
 
 Points beyond the model's validity (``site.field_radius``: 1.5 deg APO, 1.1 deg LCO) are
-returned but flagged ``ok = False``.
+returned but flagged ``ok = False``; a point at exactly the field radius is inside, both ways.
 """
 
 import numpy as np
@@ -57,15 +57,20 @@ def field_to_focal(phi, theta, *, site, wavelength, nearest=False, model=None):
 
     ``site`` "APO"/"LCO"/Site; ``wavelength`` "boss"/"apogee"/"gfa" or um (one of 0.54, 1.66,
     0.6231; another value raises ConfigurationError unless ``nearest=True``). ``ok`` is False
-    for non-finite input, phi < 0, and phi beyond the site's field radius.
+    for non-finite input, phi < 0, and phi beyond the site's field radius (by more than 4 ulps:
+    phi at exactly the field radius, or returned for it by :func:`focal_to_field`, is inside).
     """
     m = _resolve_model(site, wavelength, nearest, model)
     phi, theta = broadcast(phi=phi, theta=theta)
     phi_p = _poly(m.forward, phi)  # Eq. 13 (degrees)
-    r = m.radius * np.sin(np.pi - phi_p * D2R)  # Eq. 14
+    # Eq. 14 has sin(pi - phi'): the same value as sin(phi'), computed without the rounding of
+    # pi - phi' (up to ~90 ulp of a 2 deg angle), which would move points at the field radius off it.
+    r = m.radius * np.sin(phi_p * D2R)  # Eq. 14
     t = theta * D2R
     x, y = r * np.cos(t), r * np.sin(t)
-    ok = finite(x, y) & (phi >= 0.0) & (phi <= m.field_radius)
+    # to rounding (a few ulps): the phi that focal_to_field returns for a point at the field
+    # radius maps back inside
+    ok = finite(x, y) & (phi >= 0.0) & (phi <= m.field_radius * (1.0 + _EDGE_ULPS * _EPS))
     return squeeze0(x, y, ok)
 
 
@@ -73,8 +78,9 @@ def field_to_focal(phi, theta, *, site, wavelength, nearest=False, model=None):
 def focal_to_field(x, y, *, site, wavelength, nearest=False, inverse="exact", model=None):
     """Focal plane (x, y mm) -> field (phi, theta deg, ok); Eq. 23 (see module doc for ``inverse``).
 
-    ``ok`` is False for non-finite input, points beyond the sphere (r > R) and phi beyond the
-    site's field radius.
+    ``ok`` is False for non-finite input, points beyond the sphere (r > R) and points beyond the
+    site's field radius (their focal angle phi' beyond Eq. 13 at the field radius, to rounding: a
+    point at exactly the field radius is inside).
     """
     m = _resolve_model(site, wavelength, nearest, model)
     if inverse not in ("exact", "polynomial"):
@@ -89,5 +95,20 @@ def focal_to_field(x, y, *, site, wavelength, nearest=False, inverse="exact", mo
             phi = phi - (_poly(m.forward, phi) - phi_p) / _dpoly(m.forward, phi)
     theta = wrap360(np.arctan2(y, x) * R2D)
     phi = np.where(inside, phi, np.nan)
-    ok = finite(phi, theta) & (phi <= m.field_radius)
+    # Inside the model where the point's focal angle is within that of the field radius: the
+    # test is made on phi' (measured) rather than on phi (an inversion with up to ~40 ulp of
+    # Newton rounding, 1e-6 deg with inverse="polynomial"), so a point at exactly the field
+    # radius (field_to_focal(field_radius, ...)) is inside with either inverse.
+    ok = finite(phi, theta) & (phi_p <= _edge(m) * (1.0 + _EDGE_ULPS * _EPS))
     return squeeze0(phi, theta, ok)
+
+
+#: Rounding allowed on phi' at the field edge (field_to_focal at the field radius then
+#: focal_to_field lands within 1 ulp of the edge's phi'; measured over every site and wavelength).
+_EDGE_ULPS = 4
+_EPS = np.finfo(np.float64).eps
+
+
+def _edge(m):
+    """phi' (deg) of the field radius: Eq. 13 at ``m.field_radius``."""
+    return float(_poly(m.forward, np.float64(m.field_radius)))

@@ -231,7 +231,8 @@ def test_field_focal(cases, pt, site, wl):
         return
     x, y, ok = res
     p0 = np.broadcast_to(phi, ok.shape)
-    assert not ok[~((p0 >= 0) & (p0 <= fc.get_site(site).field_radius))].any(), "ok beyond the field model"
+    edge = fc.get_site(site).field_radius * (1 + 4 * np.finfo(float).eps)  # rounding (fps_coords.focal)
+    assert not ok[~((p0 >= 0) & (p0 <= edge))].any(), "ok beyond the field model"
     phi2, theta2, ok2 = call(fc.focal_to_field, x, y, site=site, wavelength=wl)
     m = ok & ok2
     assert close(phi2[m], p0[m], 1e-9).all()
