@@ -12,7 +12,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "fps_coords"
-HERE = os.path.dirname(os.path.abspath(__file__))
+HERE = os.path.dirname(os.path.realpath(__file__))  # colcon --symlink-install runs a symlink in build/
 
 
 def _config_data_files():
