@@ -13,6 +13,10 @@ test module is imported (so before any ``rclpy.init()``):
   where the ROS tests skip anyway) or where the user chose ROS_DOMAIN_ID.
 
 Nothing here imports rclpy: the library tests must run without ROS.
+
+It also holds :func:`require_tool`, the one way a test skips for a missing external tool
+(Node.js, npm packages, a headless browser): a skip with the reason on a developer machine, a
+failure under ``CI=true`` (where .ci/run installs the tools, so a missing one is a CI problem).
 """
 
 import os
@@ -30,6 +34,18 @@ except ModuleNotFoundError:
 
 _claim = None
 _log_dir = None
+
+
+def require_tool(available, what, how):
+    """Skip the calling test when an external tool is missing (``available`` false), naming
+    ``what`` is missing and ``how`` to install it; under ``CI=true`` fail instead: CI installs its
+    tools (.ci/run), so a test that would skip there is a red run, not a silent green one."""
+    if available:
+        return
+    message = f"{what} missing: {how}"
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"CI=true and {message}", pytrace=False)
+    pytest.skip(message)
 
 
 def pytest_configure(config):

@@ -81,15 +81,21 @@ def _shape(*args):
         return None
 
 
-def call(fn, *args, fields=(), **kw):
-    """Call ``fn``; an FPSError must name one of ``fields`` (if given). Returns the outputs or None."""
+def call(fn, *args, raises=(), **kw):
+    """Call ``fn`` under the library's contract (fps_coords.errors): bad points come back flagged,
+    never raised. An FPSError is accepted only where the caller says raising is legitimate: a
+    configuration / programmer error, ``raises`` naming the fields one of which the message must
+    name (e.g. ``("broadcast",)`` for inputs that do not broadcast together). Returns the outputs,
+    or None after an accepted raise."""
     try:
         with np.errstate(all="warn"), warnings.catch_warnings():
             warnings.simplefilter("error")  # a warning from the library is a failure, whatever the caller's filters
             out = fn(*args, **kw)
     except FPSError as exc:
-        if fields:
-            assert any(f in str(exc) for f in fields), f"{type(exc).__name__} does not name {fields}: {exc}"
+        if not raises:
+            pytest.fail(f"{getattr(fn, '__name__', fn)} raised on input whose points must come back flagged, "
+                        f"not raised: {type(exc).__name__}: {exc}")
+        assert any(f in str(exc) for f in raises), f"{type(exc).__name__} does not name {raises}: {exc}"
         return None
     a, b, ok = (np.asarray(v) for v in out[:3])
     assert ok.dtype == bool
@@ -98,10 +104,17 @@ def call(fn, *args, fields=(), **kw):
     return a, b, ok
 
 
+def mismatch(*inputs):
+    """``("broadcast",)`` where the inputs do not broadcast together (the only raise allowed for
+    per-point arrays), else ``()``."""
+    return ("broadcast",) if _shape(*inputs) is None else ()
+
+
 def expect_shape(result, *inputs):
+    """The call raised exactly when the inputs do not broadcast; otherwise outputs have their shape."""
     shape = _shape(*inputs)
     if result is None:
-        assert shape is None or True  # a raise is allowed; mismatched shapes must raise
+        assert shape is None, f"raised on inputs of shapes {[np.shape(v) for v in inputs]}, which broadcast"
         return
     assert shape is not None, f"mismatched inputs {[np.shape(v) for v in inputs]} did not raise"
     assert result[0].shape == shape
@@ -133,7 +146,7 @@ def test_icrs_observed(cases, radec, wavelength, pmra):
     cases()
     ra, dec = radec
     kw = dict(site="APO", time=TIME, wavelength=wavelength)
-    res = call(fc.icrs_to_observed, ra, dec, pmra=pmra, **kw)
+    res = call(fc.icrs_to_observed, ra, dec, pmra=pmra, raises=mismatch(ra, dec, pmra), **kw)
     expect_shape(res, ra, dec, pmra)
     if res is None:
         return
@@ -155,7 +168,7 @@ def test_icrs_observed(cases, radec, wavelength, pmra):
 def test_observed_to_icrs(cases, altaz):
     cases()
     alt, az = altaz
-    res = call(fc.observed_to_icrs, alt, az, site="LCO", time=TIME, wavelength="gfa")
+    res = call(fc.observed_to_icrs, alt, az, site="LCO", time=TIME, wavelength="gfa", raises=mismatch(alt, az))
     expect_shape(res, alt, az)
     if res is not None:
         assert not res[2][~np.broadcast_to(np.abs(alt) <= 90, res[2].shape)].any()
@@ -194,7 +207,7 @@ def test_observed_field(cases, altaz, bs):
     cases()
     alt, az = altaz
     kw = dict(boresight_alt=bs[0], boresight_az=bs[1], parallactic_angle=bs[2])
-    res = call(fc.observed_to_field, alt, az, **kw)
+    res = call(fc.observed_to_field, alt, az, raises=mismatch(alt, az), **kw)
     expect_shape(res, alt, az)
     if res is None:
         return
@@ -213,7 +226,8 @@ def test_observed_field(cases, altaz, bs):
 def test_field_to_observed(cases, pt, bs):
     cases()
     phi, theta = pt
-    res = call(fc.field_to_observed, phi, theta, boresight_alt=bs[0], boresight_az=bs[1], parallactic_angle=bs[2])
+    res = call(fc.field_to_observed, phi, theta, boresight_alt=bs[0], boresight_az=bs[1], parallactic_angle=bs[2],
+               raises=mismatch(phi, theta))
     expect_shape(res, phi, theta)
 
 
@@ -225,7 +239,7 @@ def test_field_to_observed(cases, pt, bs):
 def test_field_focal(cases, pt, site, wl):
     cases()
     phi, theta = pt
-    res = call(fc.field_to_focal, phi, theta, site=site, wavelength=wl)
+    res = call(fc.field_to_focal, phi, theta, site=site, wavelength=wl, raises=mismatch(phi, theta))
     expect_shape(res, phi, theta)
     if res is None:
         return
@@ -244,7 +258,7 @@ def test_field_focal(cases, pt, site, wl):
 @given(pairs(-1e4, 1e4, -1e4, 1e4), st.sampled_from(["exact", "polynomial"]))
 def test_focal_to_field(cases, xy, inverse):
     cases()
-    res = call(fc.focal_to_field, *xy, site="APO", wavelength="boss", inverse=inverse)
+    res = call(fc.focal_to_field, *xy, site="APO", wavelength="boss", inverse=inverse, raises=mismatch(*xy))
     expect_shape(res, *xy)
 
 
@@ -270,10 +284,15 @@ def test_focal_bad_context(kw, field):
 def test_focal_wok(cases, xy, pa, scale):
     cases()
     x, y = xy
-    res = call(fc.focal_to_wok, x, y, position_angle=pa, scale=scale, fields=("scale", "broadcast"))
-    if res is None:
+    bad_scale = not (np.isfinite(scale) and scale > 0)  # a context value: raising is legitimate
+    res = call(fc.focal_to_wok, x, y, position_angle=pa, scale=scale,
+               raises=("scale",) + mismatch(x, y, pa) if bad_scale else mismatch(x, y, pa))
+    if bad_scale:
+        assert res is None, f"scale={scale!r} did not raise"
         return
     expect_shape(res, x, y, pa)
+    if res is None:
+        return
     xw, yw, ok = res
     back = call(fc.wok_to_focal, xw, yw, position_angle=pa, scale=scale)
     x2, y2, ok2 = back
@@ -301,7 +320,7 @@ def test_wok_tangent(cases, xy, k):
     x, y = xy
     r = INST.robots
     frame = dict(origin=r.origin[k], x_hat=r.x_hat[k], y_hat=r.y_hat[k], offset=r.offset[k])
-    res = call(fc.wok_to_tangent, x, y, **frame)
+    res = call(fc.wok_to_tangent, x, y, raises=mismatch(x, y), **frame)
     expect_shape(res, x, y)
     if res is None:
         return
@@ -340,7 +359,7 @@ def test_tangent_degenerate_axes_flagged():
 def test_tangent_guide(cases, xy, bx, by):
     cases()
     x, y = xy
-    res = call(fc.tangent_to_guide, x, y, bin_x=bx, bin_y=by)
+    res = call(fc.tangent_to_guide, x, y, bin_x=bx, bin_y=by, raises=mismatch(x, y))
     expect_shape(res, x, y)
     if res is None:
         return
@@ -369,7 +388,7 @@ def test_positioner_tangent(cases, ab, k, fiber):
     cases()
     alpha, beta = ab
     kin = INST.robot_kinematics(int(ROBOTS[k]), fiber)
-    res = call(fc.positioner_to_tangent, alpha, beta, **kin)
+    res = call(fc.positioner_to_tangent, alpha, beta, raises=mismatch(alpha, beta), **kin)
     expect_shape(res, alpha, beta)
     if res is None:
         return
@@ -388,7 +407,7 @@ def test_positioner_tangent(cases, ab, k, fiber):
 def test_tangent_to_positioner_any_arm(cases, xy, la, fx, fy):
     cases()
     x, y = xy
-    res = call(fc.tangent_to_positioner, x, y, alpha_length=la, fiber_x=fx, fiber_y=fy)
+    res = call(fc.tangent_to_positioner, x, y, alpha_length=la, fiber_x=fx, fiber_y=fy, raises=mismatch(x, y))
     expect_shape(res, x, y)
     if res is None:
         return
@@ -439,6 +458,43 @@ def convert_case(draw):
 
 
 _NAMES = ("frame", "robot", "gfa", "GFA", "fibre", "fiber", "wavelength", "observation", "broadcast", "pmra", "shape")
+_ROBOT_CHAIN, _GFA_CHAIN = FRAMES[:7], FRAMES[:6] + ("guide",)
+
+
+def _fits(value, n):
+    """A per-point context value broadcasts to the points' shape (n,)."""
+    return np.ndim(value) == 0 or (np.ndim(value) == 1 and len(value) in (1, n))
+
+
+def context_is_bad(n, f0, f1, kw):
+    """Whether a convert case carries a configuration / programmer error, the only raise
+    Instrument.convert's contract allows: decided from the case itself (frames, metrology ids,
+    names, shapes), never by calling a transform."""
+    chain = _GFA_CHAIN if "gfa" in kw else _ROBOT_CHAIN
+    if f0 not in chain or f1 not in chain:
+        return True  # e.g. positioner with gfa=
+    lo, hi = sorted((chain.index(f0), chain.index(f1)))
+    if hi >= chain.index("tangent") and "robot" not in kw and "gfa" not in kw:
+        return True
+    needs_obs = lo < chain.index("field") or (lo <= chain.index("focal") and hi >= chain.index("wok"))
+    if needs_obs and "observation" not in kw:
+        return True
+    for key, table in (("robot", INST.robots), ("gfa", INST.gfas)):
+        if key in kw:
+            if not _fits(kw[key], n):
+                return True
+            try:
+                table.index(kw[key])
+            except FPSError:
+                return True
+    fiber = kw.get("fiber", "boss")
+    if isinstance(fiber, str) and fiber not in fc.FIBERS:
+        return True
+    wl = kw.get("wavelength")
+    if wl is not None and not (isinstance(wl, str) and wl in ("boss", "apogee", "gfa")) \
+            and wl not in fc.WAVELENGTHS.values():
+        return True
+    return not _fits(kw.get("pmra", 0.0), n)
 
 
 @FUZZ
@@ -446,8 +502,10 @@ _NAMES = ("frame", "robot", "gfa", "GFA", "fibre", "fiber", "wavelength", "obser
 def test_instrument_convert_any_pair(cases, case):
     cases()
     a, b, f0, f1, kw = case
-    res = call(INST.convert, a, b, from_frame=f0, to_frame=f1, fields=_NAMES, **kw)
-    if res is None:
+    bad = context_is_bad(len(a), f0, f1, kw)
+    res = call(INST.convert, a, b, from_frame=f0, to_frame=f1, raises=_NAMES if bad else (), **kw)
+    if bad:
+        assert res is None, f"a bad context did not raise: {f0} -> {f1}, {kw}"
         return
     assert res[0].shape == a.shape
     x, y, ok = res

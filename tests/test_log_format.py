@@ -22,6 +22,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import ColorRGBA  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
+from conftest import require_tool  # noqa: E402
 from fps_coords.errors import FPSError  # noqa: E402
 from fps_coords.log import LogError  # noqa: E402
 from fps_coords.log.inspect import export_csv, summary  # noqa: E402
@@ -171,10 +172,11 @@ def test_mcap_ros2_decoder_equals(log):
 
 def _npm_ready():
     # Nothing is downloaded at test time: .ci/run installs the pinned packages (npm ci) beforehand.
-    if shutil.which("node") is None:
-        pytest.skip("node not installed (CI installs Node.js with apt in .ci/run where apt is available)")
-    if not os.path.isdir(os.path.join(JS_DIR, "node_modules", "@mcap", "core")):
-        pytest.skip("Foxglove packages not installed: run `npm ci --prefix tests/js` (as .ci/run does)")
+    # A skip here names what is missing; under CI=true it is a failure (conftest.require_tool).
+    require_tool(shutil.which("node") is not None, "Node.js (node)",
+                 "apt-get install nodejs npm (as .ci/run does where apt is available)")
+    require_tool(os.path.isdir(os.path.join(JS_DIR, "node_modules", "@mcap", "core")),
+                 "the Foxglove npm packages (tests/js/node_modules)", "npm ci --prefix tests/js (as .ci/run does)")
 
 
 def test_foxglove_decoder_equals(log):

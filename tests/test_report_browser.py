@@ -1,5 +1,6 @@
 """fps-report writes one self-contained HTML page; a real headless browser (Debian's chromium)
-renders it and every image decodes (naturalWidth > 0). Skips where no browser is installed."""
+renders it and every image decodes (naturalWidth > 0). Skips, with the reason, where no browser
+is installed; fails instead under CI=true (conftest.require_tool)."""
 
 import os
 import re
@@ -11,10 +12,18 @@ import pytest
 pytest.importorskip("matplotlib")
 pytest.importorskip("rclpy")
 
+from conftest import require_tool  # noqa: E402
 from fps_coords.plot.cli import report_main  # noqa: E402
 from fps_coords.plot.synth import write_synthetic_night  # noqa: E402
 
 BROWSER = next((shutil.which(b) for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)), None)
+
+
+@pytest.fixture
+def browser():
+    require_tool(BROWSER is not None, "a headless browser (chromium, chromium-browser or google-chrome)",
+                 "apt-get install chromium (as .ci/run does)")
+    return BROWSER
 
 # Written into the DOM before --dump-dom: per image its id, load state and natural size.
 PROBE = """<script>
@@ -56,8 +65,7 @@ def _chromium(args, tmp_path, timeout=120):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=dict(os.environ, HOME=str(tmp_path)))
 
 
-@pytest.mark.skipif(BROWSER is None, reason="no headless browser (apt-get install chromium) on this machine")
-def test_renders_in_headless_chromium(report, tmp_path):
+def test_renders_in_headless_chromium(browser, report, tmp_path):
     probed = tmp_path / "probed.html"
     probed.write_text(report.read_text(encoding="utf-8").replace("</body>", PROBE + "</body>"), encoding="utf-8")
     r = _chromium(["--virtual-time-budget=10000", "--dump-dom", probed.as_uri()], tmp_path)
@@ -73,8 +81,7 @@ def test_renders_in_headless_chromium(report, tmp_path):
     assert "Summary" in r.stdout and "<table id=\"summary\">" in r.stdout
 
 
-@pytest.mark.skipif(BROWSER is None, reason="no headless browser (apt-get install chromium) on this machine")
-def test_screenshot_is_not_blank(report, tmp_path):
+def test_screenshot_is_not_blank(browser, report, tmp_path):
     shot = tmp_path / "shot.png"
     r = _chromium([f"--screenshot={shot}", "--window-size=1200,2400", "--virtual-time-budget=10000",
                    report.as_uri()], tmp_path)
