@@ -295,7 +295,8 @@ WOK_TARGETS_SCHEMA = RecordSchema(
         Column("priority", "i4", NONE, "design priority of the target (higher wins a collision); 0 if none"),
         Column("x_wok", "f8", MM, "wok x"),
         Column("y_wok", "f8", MM, "wok y"),
-        Column("z_wok", "f8", MM, "wok z (along the wok axis, on the curved focal surface)"),
+        Column("z_wok", "f8", MM, "wok z: always 0 (the wok model is planar: x_wok, y_wok are the projection on "
+               "the wok's x-y plane; the focal surface's sag is not modelled)"),
         Column("flags", "u4", NONE, "fps_msgs_py.flags.WokTargetFlags"),
         _DESIGN_ID,
         Column("scale", "f8", ONE, "lineage: focal -> wok scale factor the projection used"),
@@ -476,7 +477,8 @@ MARKERS = Topic(
     msg_type=MarkerArray,
     qos=STREAM,
     frame_id=FRAME_WOK,
-    doc="Reserved: visualisation of the wok (robots, targets, GFAs) for Foxglove/RViz.",
+    doc="The wok live for Foxglove/RViz (fps_coords.nodes.markers): arms, fibres, targets, GFAs and fiducials "
+        "as visualization_msgs/MarkerArray in metres, stamped with each robot status.",
 )
 
 SIM_TRUTH = RecordTopic(

@@ -11,11 +11,29 @@ Only small per-update values are kept (no message is stored), except the command
 import numpy as np
 
 from fps_msgs_py.flags import RobotFlags, WokTargetFlags
-from fps_msgs_py.stamps import stamp_to_ns
-from fps_msgs_py.topics import BORESIGHT, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS, WOK_TARGETS
 
-TOPICS = (BORESIGHT.name, WOK_TARGETS.name, ROBOT_STATUS.name, ROBOT_COMMANDS.name, GUIDER_SCALE.name)
 CONVERGED_PPM = 5.0
+
+
+def _topics():
+    """fps_msgs_py.topics, imported on first use: it pulls rclpy and the ROS message packages in,
+    which plan loading (fps_coords.sim.plan, through fps_coords.sim) must not need."""
+    from fps_msgs_py import topics
+
+    return topics
+
+
+def summary_topics():
+    """The topics a NightSummary reads (boresight, wok targets, robot status and commands, guider scale)."""
+    T = _topics()
+    return (T.BORESIGHT.name, T.WOK_TARGETS.name, T.ROBOT_STATUS.name, T.ROBOT_COMMANDS.name, T.GUIDER_SCALE.name)
+
+
+def __getattr__(name):
+    # ``TOPICS`` (summary_topics()) is computed on first access: importing this module stays ROS-free.
+    if name == "TOPICS":
+        return summary_topics()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class NightSummary:
@@ -29,6 +47,11 @@ class NightSummary:
         self.command_stamps = set()  # stamps of every robot command (gaps: updates without one)
 
     def add(self, topic, log_time_ns, publish_time_ns, msg):
+        from fps_msgs_py.stamps import stamp_to_ns
+
+        T = _topics()
+        BORESIGHT, WOK_TARGETS, ROBOT_STATUS, ROBOT_COMMANDS, GUIDER_SCALE = (  # noqa: N806
+            T.BORESIGHT, T.WOK_TARGETS, T.ROBOT_STATUS, T.ROBOT_COMMANDS, T.GUIDER_SCALE)
         if topic == WOK_TARGETS.name:
             rows = WOK_TARGETS.from_msg(msg)
             good = (rows["flags"] == 0)
@@ -254,7 +277,7 @@ def log_figures(path):
 
     with LogReader(path) as reader:
         meta = reader.metadata.get("recording", {})
-        summary = NightSummary().feed(reader.messages(topics=TOPICS))
+        summary = NightSummary().feed(reader.messages(topics=summary_topics()))
         plan = slots = None
         plan_path = meta.get("plan", "")
         if plan_path.endswith((".yaml", ".yml")) and os.path.exists(plan_path):
