@@ -73,7 +73,7 @@ def test_invalid_parameter_refused_with_reason(suite, cls, name, value):
     nodes, client_node, ex = suite
     node = nodes[cls]
     before = node.get_parameter(name).value
-    client = AsyncParameterClient(client_node, node.get_name())
+    client = AsyncParameterClient(client_node, node.get_fully_qualified_name())
     assert client.wait_for_services(timeout_sec=10.0)
     res = _wait(ex, client.set_parameters([Parameter(name, value=value)]))
     (r,) = res.results

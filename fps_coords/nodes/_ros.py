@@ -16,6 +16,8 @@ from fps_msgs_py.diagnostics import Level, diagnostic_array, diagnostic_status
 from fps_msgs_py.stamps import stamp_to_ns
 from fps_msgs_py.topics import DIAGNOSTICS
 
+from . import NAMESPACE
+
 
 def finite(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -51,6 +53,7 @@ class FPSNode(Node):
     """
 
     def __init__(self, name, **kwargs):
+        kwargs.setdefault("namespace", NAMESPACE)  # /fps/<name>: see fps_coords.nodes.NAMESPACE
         super().__init__(name, **kwargs)
         self._checks = {}
         self._descriptions = {}

@@ -23,6 +23,7 @@ import time
 from ..log.msgdef import message_class
 from ..log.player import PlaybackPlan, parse_remaps
 from ..log.qos import topic_qos
+from . import NAMESPACE
 
 
 def build_parser():
@@ -145,7 +146,7 @@ def main(args=None):
     stop = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: stop.set())
-    node = rclpy.create_node("player")
+    node = rclpy.create_node("player", namespace=NAMESPACE)  # /fps/player
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

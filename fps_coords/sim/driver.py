@@ -30,6 +30,7 @@ from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DESIGN_FIELD, GUIDER_SCA
                                 SIM_TRUTH, TOPICS, WOK_TARGETS)
 
 from ..errors import FPSError
+from ..nodes import NAMESPACE
 from .plan import hhmm, iso
 from .summary import NightSummary
 
@@ -60,7 +61,7 @@ class NightDriver:
         self.executor.add_node(self.node)
         self.clock_pub = self.node.create_publisher(Clock, CLOCK_TOPIC.name, CLOCK_TOPIC.qos)
         self.truth_pub = self.node.create_publisher(SIM_TRUTH.msg_type, SIM_TRUTH.name, SIM_TRUTH.publisher_qos)
-        self.params = AsyncParameterClient(self.node, "design")
+        self.params = AsyncParameterClient(self.node, f"/{NAMESPACE}/design")
         self.seen = {ROBOT_STATUS.name: set(), ROBOT_COMMANDS.name: set(), GUIDER_SCALE.name: set()}
         self.status_field = {}
         self.boresights = {}  # ms bucket -> {stamp: field id} of every boresight of a design
