@@ -62,6 +62,19 @@ class Probe:
         rclpy.try_shutdown(context=self.ctx)
 
 
+def node_log_lines(res, contains=None):
+    """Lines of a ``run_night`` result's node log (``<output>.designs/nodes.log``), those holding
+    ``contains`` if given (e.g. ``"recorder:"``: the recorder's per-topic counts and drops)."""
+    out = res.get("output")
+    if not out:
+        return []
+    path = os.path.join(os.path.splitext(os.path.abspath(out))[0] + ".designs", "nodes.log")
+    if not os.path.exists(path):
+        return []
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        return [ln.rstrip("\n") for ln in fh if contains is None or contains in ln]
+
+
 def assert_night_exited_cleanly(res, tail_lines=40):
     """Every process of a ``run_night`` result exited 0; otherwise fail naming each process and
     its exit code, with the tail of the night's node log (``<output>.designs/nodes.log``), so a
@@ -70,12 +83,6 @@ def assert_night_exited_cleanly(res, tail_lines=40):
     bad = {n: c for n, c in codes.items() if c != 0}
     if codes and not bad:
         return
-    tail = ""
-    out = res.get("output")
-    if out:
-        path = os.path.join(os.path.splitext(os.path.abspath(out))[0] + ".designs", "nodes.log")
-        if os.path.exists(path):
-            with open(path, encoding="utf-8", errors="replace") as fh:
-                tail = "".join(fh.readlines()[-tail_lines:])
+    tail = "\n".join(node_log_lines(res)[-tail_lines:])
     raise AssertionError(f"processes exited non-zero: {bad or 'no exit codes at all'} (all: {codes})\n"
                          f"--- last {tail_lines} lines of the node log ---\n{tail}")

@@ -14,7 +14,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from nodes_helpers import ROOT, assert_night_exited_cleanly  # noqa: E402
+from nodes_helpers import ROOT, assert_night_exited_cleanly, node_log_lines  # noqa: E402
 
 from fps_coords.log.audit import audit  # noqa: E402
 from fps_coords.log.compare import compare_offline  # noqa: E402
@@ -52,7 +52,8 @@ def test_short_night_completes_and_is_recorded(runs):
             counts = {t.name: t.count for t in r.topics()}
         # one command per update, nothing lost (contract v2: the scale is latched with history, so no
         # row is overwritten before the recorder has it): the start-up scale row + one per exposure
-        assert counts["/fps/robot/commands"] == counts["/fps/field/wok_targets"] == counts["/fps/boresight"] == 242
+        assert counts["/fps/robot/commands"] == counts["/fps/field/wok_targets"] == counts["/fps/boresight"] == 242, (
+            counts, node_log_lines(res, "recorder:"))
         assert counts["/fps/guider/scale"] == 243
         res_audit = audit(res["output"])
         assert res_audit.ok and res_audit.field_changes == 1, res_audit.lines()
@@ -76,11 +77,17 @@ def test_guider_converges_and_tracks_the_drift_from_the_log(runs):
 def test_rerun_commands_the_same_angles(runs):
     """Identical command streams, counts and values, in the three runs (two as processes, one
     composed): the joins are by identity and stamp, never by arrival order."""
+    def why(k):  # which run, which stamps, and what the recorder said it received and dropped
+        got = set(runs[k]["logged"].commands)
+        return (f"run {k} ({'composed' if k == 2 else 'processes'}): {len(got)} command stamps; "
+                f"missing vs run 0: {sorted(set(runs[0]['logged'].commands) - got)[:10]}; "
+                f"recorder: {node_log_lines(runs[k], 'recorder:')}; driver: {runs[k]['driver_lines'][-3:]}")
+
     a = runs[0]["logged"].commands
-    assert len(a) == 242
-    for other in runs[1:]:
+    assert len(a) == 242, why(0)
+    for k, other in enumerate(runs[1:], 1):
         b = other["logged"].commands
-        assert sorted(a) == sorted(b)
+        assert sorted(a) == sorted(b), why(k)
         for t in a:
             assert np.array_equal(a[t][0], b[t][0])
             assert np.array_equal(a[t][1], b[t][1]) and np.array_equal(a[t][2], b[t][2]), t
