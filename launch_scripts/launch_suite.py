@@ -187,8 +187,11 @@ def main(argv=None):
     p.add_argument("nodes", nargs="*", help=f"nodes (default all): {' '.join(NODE_NAMES)}")
     p.add_argument("--compose", action="store_true", help="all nodes in one process on one executor")
     p.add_argument("--params-dir", default=None, help="folder of <node>.yaml (default config/nodes)")
+    p.add_argument("--network", action="store_true", help="discovery on the LAN (SUBNET) unless "
+                   "ROS_AUTOMATIC_DISCOVERY_RANGE is set; default LOCALHOST")
     p.add_argument("-p", "--param", action="append", default=[], help="[node.]name=value override")
     opts = p.parse_args(argv)
+    configure_ros_environment(network=opts.network)  # says so once; every node process inherits it
     nodes = opts.nodes or list(NODE_NAMES)
     unknown = [n for n in nodes if n not in NODE_NAMES]
     if unknown:

@@ -186,7 +186,10 @@ def main(argv=None):
     p.add_argument("--rate-hz", type=float, default=None, help="boresight updates per sim second (default: plan's)")
     p.add_argument("--workdir", default=None, help="generated designs and node logs (default <output>.designs/)")
     p.add_argument("--no-record", action="store_true", help="do not record (summary from the probed topics)")
+    p.add_argument("--network", action="store_true", help="discovery on the LAN (SUBNET) unless "
+                   "ROS_AUTOMATIC_DISCOVERY_RANGE is set; default LOCALHOST")
     opts = p.parse_args(argv)
+    configure_ros_environment(network=opts.network)  # the nodes and the recorder inherit it
     if opts.speed == "max":
         speed = None
     else:

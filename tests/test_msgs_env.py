@@ -53,3 +53,33 @@ def test_importing_the_package_does_not_import_ros():
     )
     package_parent = os.path.dirname(os.path.dirname(env.__file__))  # import the same copy as this test
     subprocess.run([sys.executable, "-c", code], check=True, cwd=package_parent, env=dict(os.environ), timeout=60)
+
+
+def test_network_flag_widens_only_an_unset_range():
+    assert env.wants_network(["fps-robot-node", "--network"])
+    assert not env.wants_network(["fps-robot-node", "--ros-args", "--network"])  # a ROS argument, not ours
+    assert env.wants_network(["fps-robot-node", "--ros-args", "-p", "a:=1", "--", "--network"])
+    assert not env.wants_network(["fps-robot-node"]) and not env.wants_network(None)
+    assert env.configure_ros_environment({}, network=True, announce=False)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    chosen = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert env.configure_ros_environment(chosen, network=True, announce=False)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+
+
+def test_each_process_says_once_which_range_and_profile_it_uses():
+    code = ("import os, fps_msgs_py\n"
+            "fps_msgs_py.configure_ros_environment()\n"
+            "fps_msgs_py.configure_ros_environment(dict(os.environ))\n")
+    clean = {k: v for k, v in os.environ.items() if k not in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                                                              "ROS_DOMAIN_ID")}
+    package_parent = os.path.dirname(os.path.dirname(env.__file__))
+    p = subprocess.run([sys.executable, "-c", code], cwd=package_parent, env=clean, capture_output=True, text=True,
+                       timeout=60, check=True)
+    lines = p.stderr.splitlines()
+    assert len(lines) == 1, lines
+    assert "ROS discovery LOCALHOST (fps default" in lines[0], lines
+    assert f"Fast DDS profile {env.FASTDDS_PROFILE_PATH} (fps default)" in lines[0], lines
+    assert "ROS_DOMAIN_ID 0 (ROS default)" in lines[0], lines
+    p = subprocess.run([sys.executable, "-c", code], cwd=package_parent, capture_output=True, text=True, timeout=60,
+                       env={**clean, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_DOMAIN_ID": "42"}, check=True)
+    assert "ROS discovery SUBNET (set by the user)" in p.stderr and "ROS_DOMAIN_ID 42 (set by the user)" in p.stderr, p.stderr
+    assert p.stdout == ""  # stdout stays the tool's own (fps-log ... | head)

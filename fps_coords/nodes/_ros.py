@@ -12,6 +12,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from fps_msgs_py import MessageError, configure_ros_environment
+from fps_msgs_py.env import wants_network
 from fps_msgs_py.diagnostics import Level, diagnostic_array, diagnostic_status
 from fps_msgs_py.stamps import stamp_to_ns
 from fps_msgs_py.topics import DIAGNOSTICS
@@ -226,8 +227,9 @@ def header_ns(msg):
 
 def run(node_class, args=None):
     """The Jazzy-safe main: init, spin, quiet on Ctrl-C / SIGTERM / shutdown races, always clean up."""
-    configure_ros_environment()
-    rclpy.init(args=sys.argv if args is None else args)
+    args = sys.argv if args is None else args
+    configure_ros_environment(network=wants_network(args))  # says which discovery range is in force
+    rclpy.init(args=args)
     node = None
     try:
         node = node_class()

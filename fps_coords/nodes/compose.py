@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from fps_msgs_py import configure_ros_environment
+from fps_msgs_py.env import wants_network
 
 from . import NODE_NAMES
 
@@ -68,7 +69,7 @@ def main(args=None):
     and everything is torn down in order — the verified pattern B of the project's ROS notes.
     """
     args = sys.argv if args is None else args
-    configure_ros_environment()
+    configure_ros_environment(network=wants_network(args))
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -78,6 +79,8 @@ def main(args=None):
     p.add_argument("nodes", nargs="*", help=f"nodes to run (default all): {' '.join(NODE_NAMES)}")
     p.add_argument("--params-dir", default=None)
     p.add_argument("--params-json", default="{}", help='per-node overrides, {"pointing": {"rate_hz": 2.0}}')
+    p.add_argument("--network", action="store_true", help="discovery on the LAN (SUBNET) unless "
+                   "ROS_AUTOMATIC_DISCOVERY_RANGE is set; default LOCALHOST")
     opts = p.parse_args(user)
     unknown = [n for n in opts.nodes if n not in NODE_NAMES]
     if unknown:

@@ -40,6 +40,8 @@ def build_parser():
     p.add_argument("--loop", action="store_true")
     p.add_argument("--wait-subscribers", type=float, default=0.0,
                    help="wait up to this many s until every output topic has a subscriber")
+    p.add_argument("--network", action="store_true", help="discovery on the LAN (SUBNET) unless "
+                   "ROS_AUTOMATIC_DISCOVERY_RANGE is set; default LOCALHOST")
     return p
 
 
@@ -133,9 +135,10 @@ def main(args=None):
     from rclpy.signals import SignalHandlerOptions
 
     from fps_msgs_py import configure_ros_environment
+    from fps_msgs_py.env import wants_network
 
     args = sys.argv if args is None else args
-    configure_ros_environment()
+    configure_ros_environment(network=wants_network(args))
     user = rclpy.utilities.remove_ros_args(args)[1:]
     opts = build_parser().parse_args(user)
     plan = PlaybackPlan(opts.log, topics=opts.topics, remap=parse_remaps(opts.remap),
