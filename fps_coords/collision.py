@@ -72,14 +72,25 @@ BETA_ARM_LENGTH = 16.2
 #: beta segment that makes the capsule of radius b enclose the arm's flat tip.
 TIP_HALF_WIDTH = 0.3
 TIP_SETBACK = 0.55
-#: Default collision buffers (mm).
+#: Default collision buffers (mm). These constants and :data:`COLLISION_DEFAULTS` are the one
+#: definition of the collision defaults: CollisionModel's keyword defaults, the robot node's
+#: parameter defaults (fps_coords.nodes.logic.ROBOT_DEFAULTS) and the design generator's model
+#: (fps_coords.design.default_collision_model, plus its margin) all take them from here.
 ROBOT_BUFFER = 2.0
 FIDUCIAL_BUFFER = 1.5
 GFA_BUFFER = 0.5
 #: Half the side of a GFA chip (mm): 2048 px x 13.5 um / 2.
 GFA_CHIP_HALF_WIDTH = CCD_PIXELS * PIXEL_SIZE_UM / 2000.0
+#: Default GFA collision segment: the chip edge facing the robots (distance from the chip centre
+#: and half length, mm, GFA tangent frame).
+GFA_EDGE_DISTANCE = GFA_CHIP_HALF_WIDTH
+GFA_HALF_LENGTH = GFA_CHIP_HALF_WIDTH
 #: Default fallback ("folded") pose (deg, commanded).
 FALLBACK_ALPHA, FALLBACK_BETA = 0.0, 180.0
+#: The collision defaults, by CollisionModel keyword.
+COLLISION_DEFAULTS = dict(buffer=ROBOT_BUFFER, fiducial_buffer=FIDUCIAL_BUFFER, gfa_buffer=GFA_BUFFER,
+                          gfa_edge_distance=GFA_EDGE_DISTANCE, gfa_half_length=GFA_HALF_LENGTH,
+                          fallback_alpha=FALLBACK_ALPHA, fallback_beta=FALLBACK_BETA)
 #: Extra distance (mm) when building neighbour lists, so that rounding in the frame transforms
 #: (axes orthonormal to 1e-6, checked by the loader) can never drop a pair that can touch.
 NEIGHBOUR_MARGIN = 0.5
@@ -314,8 +325,8 @@ class CollisionModel:
     """
 
     def __init__(self, metrology, *, buffer=ROBOT_BUFFER, buffers=None, fiducial_buffer=FIDUCIAL_BUFFER,
-                 gfa_buffer=GFA_BUFFER, gfa_edge_distance=GFA_CHIP_HALF_WIDTH,
-                 gfa_half_length=GFA_CHIP_HALF_WIDTH, fallback_alpha=FALLBACK_ALPHA,
+                 gfa_buffer=GFA_BUFFER, gfa_edge_distance=GFA_EDGE_DISTANCE,
+                 gfa_half_length=GFA_HALF_LENGTH, fallback_alpha=FALLBACK_ALPHA,
                  fallback_beta=FALLBACK_BETA):
         if hasattr(metrology, "metrology"):  # an Instrument
             metrology = metrology.metrology

@@ -41,15 +41,19 @@ def random_poses(instrument, idx, fiber, rng, margin=0.05):
 
 
 def default_collision_model(instrument, margin=0.0):
-    """The collision model with the robot node's defaults (GFA housing, 2 mm robot buffers).
+    """The collision model with the library's defaults (:data:`fps_coords.collision.COLLISION_DEFAULTS`,
+    also the robot node's parameter defaults): robot buffer 2 mm, fiducial 1.5 mm, GFA 0.5 mm on
+    the chip edge facing the robots.
 
     ``margin`` (mm) is added to every buffer: designs are made with a 0.1 mm margin so that they
     stay collision-free as the targets drift over the wok during an observation (tens of um an hour).
     """
-    from .collision import CollisionModel
+    from .collision import COLLISION_DEFAULTS, CollisionModel
 
-    return CollisionModel(instrument.metrology, buffer=2.0 + margin, fiducial_buffer=1.5 + margin,
-                          gfa_buffer=2.0 + margin, gfa_edge_distance=51.8, gfa_half_length=56.5)
+    kw = dict(COLLISION_DEFAULTS)
+    for k in ("buffer", "fiducial_buffer", "gfa_buffer"):
+        kw[k] = kw[k] + margin
+    return CollisionModel(instrument.metrology, **kw)
 
 
 def _untangle(inst, chosen, fiber, alpha, beta, rng, model, redraws):

@@ -17,6 +17,7 @@ import numpy as np
 from fps_msgs_py.flags import BoresightFlags, FiberType, RobotFlags, WokTargetFlags
 
 from .._arrays import quiet
+from ..collision import COLLISION_DEFAULTS as _COLLISION_DEFAULTS
 from ..errors import FPSError, InputError
 from ..instrument import Instrument
 from ..sites import get_site
@@ -238,10 +239,14 @@ class RobotLogic:
         return status, dict(unknown=unknown, duplicate=duplicate, clean=clean, collisions=lost)
 
 
-#: The robot node's parameters and defaults (config/nodes/robot.yaml overrides them).
-ROBOT_DEFAULTS = dict(park_alpha=0.0, park_beta=180.0, collision_mode="resolve", collision_buffer=2.0,
-                      buffer_override_ids=[0], buffer_override_values=[0.0], fiducial_buffer=1.5, gfa_buffer=2.0,
-                      gfa_edge_distance=51.8, gfa_half_length=56.5)
+#: The robot node's parameters and defaults (config/nodes/robot.yaml overrides them). The collision
+#: ones are the library's (:data:`fps_coords.collision.COLLISION_DEFAULTS`), never restated here.
+ROBOT_DEFAULTS = dict(park_alpha=_COLLISION_DEFAULTS["fallback_alpha"], park_beta=_COLLISION_DEFAULTS["fallback_beta"],
+                      collision_mode="resolve", collision_buffer=_COLLISION_DEFAULTS["buffer"],
+                      buffer_override_ids=[0], buffer_override_values=[0.0],
+                      fiducial_buffer=_COLLISION_DEFAULTS["fiducial_buffer"], gfa_buffer=_COLLISION_DEFAULTS["gfa_buffer"],
+                      gfa_edge_distance=_COLLISION_DEFAULTS["gfa_edge_distance"],
+                      gfa_half_length=_COLLISION_DEFAULTS["gfa_half_length"])
 
 
 def robot_logic(inst, params=None):
@@ -687,6 +692,37 @@ class FieldJoin:
 
 def bisect_insort(lst, item):
     bisect.insort(lst, item)
+
+
+class ProblemEpisodes:
+    """Which problem reports a node logs: each *episode* of a problem once.
+
+    An episode of problem ``key`` starts at its first report (:meth:`start` returns True: log it)
+    and lasts, whatever the number of reports (each still published on /diagnostics), until the
+    problem clears (:meth:`clear`, called where the node next does that work without the problem).
+    The next report after that starts a new episode and is logged again: a node logs when a
+    problem starts and again when it starts anew, never only the first one in its lifetime, and
+    never once per message while it lasts. ``episodes[key]`` counts the episodes so far.
+    """
+
+    def __init__(self):
+        self.active = set()
+        self.episodes = collections.Counter()
+
+    def start(self, key):
+        """A report of ``key``: True when it starts an episode (log it), False while one lasts."""
+        if key in self.active:
+            return False
+        self.active.add(key)
+        self.episodes[key] += 1
+        return True
+
+    def clear(self, key):
+        """``key`` is not a problem (any more): True when this ends an episode."""
+        if key in self.active:
+            self.active.discard(key)
+            return True
+        return False
 
 
 class Watchdog:

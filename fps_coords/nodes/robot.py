@@ -3,11 +3,13 @@
 Parameters: ``site``; ``park_alpha`` / ``park_beta`` (deg, the fold position of robots without
 a reachable target, also the collision fallback; default 0, 180); ``collision_mode`` ("resolve":
 losers of a collision go to the fallback; "refuse": a colliding configuration is reported and not
-commanded; "off": no check); ``collision_buffer`` (mm, every robot, default 2.0) with per-robot
-overrides ``buffer_override_ids`` / ``buffer_override_values``; ``fiducial_buffer`` (mm, 1.5);
-``gfa_buffer`` (mm, 2.0) and the GFA housing segment ``gfa_edge_distance`` / ``gfa_half_length``
-(mm in the GFA tangent frame; defaults 51.8 / 56.5, the camera housing, which outer robots can
-reach, rather than the chip edge, which none can).
+commanded; "off": no check); ``collision_buffer`` (mm, every robot) with per-robot overrides
+``buffer_override_ids`` / ``buffer_override_values``; ``fiducial_buffer`` (mm); ``gfa_buffer`` (mm)
+and the GFA collision segment ``gfa_edge_distance`` / ``gfa_half_length`` (mm in the GFA tangent
+frame). Their defaults are the library's (fps_coords.collision.COLLISION_DEFAULTS, through
+``logic.ROBOT_DEFAULTS``): robot 2.0, fiducial 1.5, GFA 0.5 on the chip edge (13.824 / 13.824),
+which no robot can reach; set ``gfa_edge_distance`` / ``gfa_half_length`` / ``gfa_buffer`` to model
+the camera housing instead (e.g. 51.8 / 56.5 / 2.0, which 36 outer robots per wok can reach).
 
 Publishes ROBOT_COMMANDS (JointState, every robot, radians) and ROBOT_STATUS (flags:
 UNASSIGNED_PARKED, UNREACHABLE, COLLISION_FALLBACK) with the wok targets' stamp, and a
@@ -32,18 +34,21 @@ class RobotNode(FPSNode):
     def __init__(self, **kwargs):
         super().__init__("robot", **kwargs)
         inst = self.declare_instrument()
-        self.declare("park_alpha", 0.0, lambda v: finite(v) and 0 <= v < 360, "park / fallback alpha, deg")
-        self.declare("park_beta", 180.0, lambda v: finite(v) and 0 <= v <= 180, "park / fallback beta, deg")
-        self.declare("collision_mode", "resolve", lambda v: v in ("resolve", "refuse", "off"),
+        D = ROBOT_DEFAULTS  # noqa: N806 -- the library's collision defaults (fps_coords.collision)
+        self.declare("park_alpha", D["park_alpha"], lambda v: finite(v) and 0 <= v < 360, "park / fallback alpha, deg")
+        self.declare("park_beta", D["park_beta"], lambda v: finite(v) and 0 <= v <= 180, "park / fallback beta, deg")
+        self.declare("collision_mode", D["collision_mode"], lambda v: v in ("resolve", "refuse", "off"),
                      "resolve, refuse or off")
-        self.declare("collision_buffer", 2.0, lambda v: finite(v) and 0 <= v <= 10, "robot collision buffer, mm")
-        self.declare("buffer_override_ids", [0], lambda v: True, "positioner ids with their own buffer (0 = none)")
-        self.declare("buffer_override_values", [0.0], lambda v: all(finite(x) and 0 <= x <= 10 for x in v),
+        self.declare("collision_buffer", D["collision_buffer"], lambda v: finite(v) and 0 <= v <= 10, "robot collision buffer, mm")
+        self.declare("buffer_override_ids", D["buffer_override_ids"], lambda v: True, "positioner ids with their own buffer (0 = none)")
+        self.declare("buffer_override_values", D["buffer_override_values"], lambda v: all(finite(x) and 0 <= x <= 10 for x in v),
                      "their buffers, mm")
-        self.declare("fiducial_buffer", 1.5, lambda v: finite(v) and 0 <= v <= 10, "fiducial buffer, mm")
-        self.declare("gfa_buffer", 2.0, lambda v: finite(v) and 0 <= v <= 10, "GFA housing buffer, mm")
-        self.declare("gfa_edge_distance", 51.8, lambda v: finite(v) and v > 0, "GFA housing edge, mm from chip centre")
-        self.declare("gfa_half_length", 56.5, lambda v: finite(v) and v > 0, "GFA housing half length, mm")
+        self.declare("fiducial_buffer", D["fiducial_buffer"], lambda v: finite(v) and 0 <= v <= 10, "fiducial buffer, mm")
+        self.declare("gfa_buffer", D["gfa_buffer"], lambda v: finite(v) and 0 <= v <= 10, "GFA collision buffer, mm")
+        self.declare("gfa_edge_distance", D["gfa_edge_distance"], lambda v: finite(v) and v > 0,
+                     "GFA collision edge, mm from chip centre")
+        self.declare("gfa_half_length", D["gfa_half_length"], lambda v: finite(v) and v > 0,
+                     "GFA collision edge half length, mm")
         self.declare_freshness(watched=("wok targets",))
         self.inst = inst
         self.gate = InputGate("wok_targets", self.param("max_input_age_s"))
@@ -58,6 +63,8 @@ class RobotNode(FPSNode):
         logic, unknown = robot_logic(self.inst, {k: self.param(k) for k in ROBOT_DEFAULTS})
         if unknown:
             self.problem("buffer_overrides", f"buffer overrides for unknown robots {unknown} ignored", Level.WARN)
+        else:
+            self.resolve("buffer_overrides")
         self.logic.collisions, self.logic.collision_mode = logic.collisions, logic.collision_mode
 
     def on_wok(self, msg):
@@ -79,11 +86,13 @@ class RobotNode(FPSNode):
             self.problem("mixed_designs", f"ignored wok targets stamped {t} ns: rows of designs {designs.tolist()}",
                          Level.ERROR)
             return
+        self.resolve("mixed_designs")
         try:
             status, problems = self.logic.compute({n: rows[n] for n in rows.dtype.names})
         except FPSError as exc:
             self.problem("kinematics", f"cannot compute the arm angles: {exc}", Level.ERROR)
             return
+        self.resolve("kinematics")
         self.gate.accept(t)
         if problems["clean"]:
             self.commands_pub.publish(angles_to_joint_state(status["positioner_id"], status["alpha"], status["beta"], t))
@@ -95,6 +104,8 @@ class RobotNode(FPSNode):
         if problems["unknown"] or problems["duplicate"]:
             self.problem("assignment", f"targets assigned to unknown robots {problems['unknown'][:20]} or to one "
                                        f"robot twice {problems['duplicate'][:20]} (first kept)", stamp_ns=t)
+        else:
+            self.resolve("assignment")
         bad = status["flags"] & np.uint32(int(RobotFlags.UNREACHABLE | RobotFlags.COLLISION_FALLBACK))
         if bad.any():
             self.publish_status(flags_status("robot: unreachable targets", bad, status["positioner_id"], RobotFlags,
@@ -102,6 +113,8 @@ class RobotNode(FPSNode):
         if problems["collisions"] and problems["clean"]:
             self.problem("collision_fallback", "targets lost to collisions: " + "; ".join(problems["collisions"][:20]),
                          Level.WARN, stamp_ns=t)
+        else:
+            self.resolve("collision_fallback")
 
 
     @property
