@@ -49,8 +49,10 @@ class FPSNode(Node):
 
     ``declare(name, default, check, description)``: ``check(value) -> bool`` is run by the
     on-set callback, which vetoes a bad value with a reason naming the parameter and the value.
-    ``problem(key, message)`` logs the first occurrence of ``key`` (until ``resolve(key)``) and
-    publishes a /diagnostics status every time.
+    ``problem(key, message)`` logs each episode of problem ``key`` once, when it starts (its first
+    report, or the first after ``resolve(key)`` cleared it: :class:`.logic.ProblemEpisodes`), and
+    publishes a /diagnostics status every time. Nodes call ``resolve(key)`` where they next do that
+    work without the problem, so a problem that comes back is logged again.
     """
 
     def __init__(self, name, **kwargs):
@@ -58,7 +60,9 @@ class FPSNode(Node):
         super().__init__(name, **kwargs)
         self._checks = {}
         self._descriptions = {}
-        self._reported = set()
+        from .logic import ProblemEpisodes
+
+        self._episodes = ProblemEpisodes()
         self.diagnostics_pub = self.create_publisher(DIAGNOSTICS.msg_type, DIAGNOSTICS.name,
                                                      DIAGNOSTICS.publisher_qos)
         self.add_on_set_parameters_callback(self._on_set)
@@ -159,13 +163,13 @@ class FPSNode(Node):
         return self.get_clock().now().nanoseconds
 
     def problem(self, key, message, level=Level.WARN, values=None, stamp_ns=None):
-        if key not in self._reported:
-            self._reported.add(key)
+        if self._episodes.start(key):
             (self.get_logger().error if level == Level.ERROR else self.get_logger().warning)(message)
         self.publish_status(diagnostic_status(level, f"{self.get_name()}: {key}", message, values), stamp_ns)
 
     def resolve(self, key):
-        self._reported.discard(key)
+        """Problem ``key`` is cleared: its next report starts a new episode and is logged again."""
+        self._episodes.clear(key)
 
     def decode(self, topic, msg, key, what, check=None):
         """``topic.from_msg(msg)`` (then ``check(rows)``, which may raise) or None when the message
@@ -195,13 +199,15 @@ class FPSNode(Node):
         """DESIGN_GUIDE_STARS callback: keeps the design's guide stars as columns in ``self.stars``."""
         from fps_msgs_py.topics import DESIGN_GUIDE_STARS
 
-        rows = self.decode(DESIGN_GUIDE_STARS, msg, "bad_guide_stars", "guide stars")
+        def one_design(rows):
+            if len(np.unique(rows["design_id"])) > 1:
+                raise MessageError(f"rows of designs {np.unique(rows['design_id']).tolist()}")
+
+        # the check inside decode: the problem clears only on guide stars that are good in full
+        rows = self.decode(DESIGN_GUIDE_STARS, msg, "bad_guide_stars", "guide stars", one_design)
         if rows is None:
             return
         designs = np.unique(rows["design_id"])
-        if len(designs) > 1:
-            self.problem("bad_guide_stars", f"ignored guide stars: rows of designs {designs.tolist()}")
-            return
         self.stars = {n: rows[n] for n in rows.dtype.names}
         by = getattr(self, "guide_stars", None)
         if by is None:

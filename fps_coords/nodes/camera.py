@@ -73,6 +73,7 @@ class CameraNode(FPSNode):
         except (MessageError, FPSError) as exc:
             self.problem("bad_boresight", f"ignored boresight: {exc}")
             return
+        self.resolve("bad_boresight")
         self.pub.publish(GUIDER_CENTROIDS.to_msg(cols, t))
 
 

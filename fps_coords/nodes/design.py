@@ -51,6 +51,7 @@ class DesignNode(FPSNode):
         except (FPSError, OSError, ValueError) as exc:
             self.problem("design_file", f"cannot load design {path!r}: {exc}", Level.ERROR)
             return
+        self.resolve("design_file")
         stamp = max(self.now_ns(), 0)
         self.targets_pub.publish(DESIGN_TARGETS.to_msg(targets, stamp))
         self.guide_pub.publish(DESIGN_GUIDE_STARS.to_msg(guide, stamp))

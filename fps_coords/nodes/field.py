@@ -23,7 +23,6 @@ from fps_msgs_py.diagnostics import flags_status
 from fps_msgs_py.flags import WokTargetFlags
 from fps_msgs_py.topics import BORESIGHT, DESIGN_TARGETS, GUIDER_SCALE, WOK_TARGETS
 
-from ..errors import FPSError
 from ._ros import FPSNode, finite, header_ns, positive, run
 from .logic import FieldJoin, FieldLogic, check_boresight_row
 
@@ -74,13 +73,9 @@ class FieldNode(FPSNode):
                 self.resolve(ev[1])
 
     def on_targets(self, msg):
-        rows = self.decode(DESIGN_TARGETS, msg, "bad_targets", "design targets")
-        if rows is None:
-            return
-        try:
-            self.apply(self.join.add_targets({n: rows[n] for n in rows.dtype.names}))
-        except FPSError as exc:
-            self.problem("bad_targets", f"ignored design targets: {exc}")
+        # The join inside decode's check: "bad_targets" clears only on targets the join accepts.
+        self.decode(DESIGN_TARGETS, msg, "bad_targets", "design targets",
+                    lambda rows: self.apply(self.join.add_targets({n: rows[n] for n in rows.dtype.names})))
 
     def on_scale(self, msg):
         try:

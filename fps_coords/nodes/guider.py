@@ -113,6 +113,7 @@ class GuiderNode(FPSNode):
         except FPSError as exc:
             self.problem("expected", f"cannot compute expected pixels: {exc}")
             return
+        self.resolve("expected")
         self.expected_pub.publish(GUIDER_EXPECTED.to_msg({k: v[on] for k, v in expected.items()}, t))
         if t in self.pending:
             self.fit(self.pending.pop(t), t)
@@ -132,6 +133,7 @@ class GuiderNode(FPSNode):
         if self.last_ns is not None and t <= self.last_ns:
             self.problem("stale_centroids", f"ignored centroids stamped {t} ns, not after {self.last_ns} ns")
             return
+        self.resolve("stale_centroids")
         cols = {n: rows[n] for n in rows.dtype.names}
         if t not in self.boresights or self.stars_of(self.boresights[t]["design_id"]) is None:
             self.pending[t] = cols  # the boresight of this exposure has not arrived yet
@@ -147,6 +149,7 @@ class GuiderNode(FPSNode):
             self.problem("design_mismatch", f"ignored centroids stamped {t} ns: design {other} but the boresight's "
                                             f"is {design}")
             return
+        self.resolve("design_mismatch")
         try:
             expected, on = self.expected(self.boresights[t], t)
             ie, im = match_by_catalog_id({k: v[on] for k, v in expected.items()}, cols)
@@ -157,6 +160,7 @@ class GuiderNode(FPSNode):
         except FPSError as exc:
             self.problem("fit", f"cannot fit the guide stars: {exc}")
             return
+        self.resolve("fit")
         self.last_ns = t
         if not out["accepted"]:
             self.problem("fit_rejected", f"fit rejected: {out['n_stars']} stars, rms {out['rms']:.4g} mm, "

@@ -84,6 +84,7 @@ class PointingNode(FPSNode):
         except FPSError as exc:
             self.problem("boresight", f"cannot compute the boresight: {exc}")
             return
+        self.resolve("boresight")
         flags = BoresightFlags(row["flags"])
         if flags & BoresightFlags.BELOW_ALT_LIMIT:
             if not self.below:
