@@ -81,25 +81,55 @@ def test_boresight_equals_library(suite):
         assert row["flags"] == 0  # 77 deg up
 
 
+def scale_in_force(probe, wok, t):
+    """The focal -> wok scale of the wok targets stamped ``t``, from the stamps (FieldJoin's rule):
+    the rows name the guider scale they used by its stamp (lineage ``scale_stamp_ns``; 0 = none,
+    the site default), which must be a guider scale published and stamped strictly before ``t``;
+    the expected value is that message's ``applied_scale``, never a best match over every scale."""
+    stamps = set(wok["scale_stamp_ns"].tolist())
+    assert len(stamps) == 1, f"one scale per projection, got stamps {sorted(stamps)}"
+    stamp = stamps.pop()
+    if stamp == 0:
+        return INST.site.scale, 0
+    assert 0 < stamp < t, f"scale stamped {stamp} is not before the boresight {t}"
+    published = probe.by_stamp(GUIDER_SCALE)
+    assert stamp in published, f"the lineage names a guider scale stamped {stamp} that was never published"
+    return float(GUIDER_SCALE.from_msg(published[stamp])[0]["applied_scale"]), stamp
+
+
+def _wok_with_guider_scale(probe, timeout=40.0):
+    """The stamp of the newest wok targets projected with a guider scale whose value is not the site
+    default (so that a wrong scale shows: 1 ppm is 0.3 um at the wok edge), that also has
+    boresight, commands and status."""
+    def ready():
+        common = (probe.by_stamp(BORESIGHT).keys() & probe.by_stamp(WOK_TARGETS).keys()
+                  & probe.by_stamp(ROBOT_COMMANDS).keys() & probe.by_stamp(ROBOT_STATUS).keys())
+        wok = probe.by_stamp(WOK_TARGETS)
+        found = [t for t in sorted(common)
+                 if (lambda w: w["scale_stamp_ns"][0] > 0 and w["scale"][0] != INST.site.scale)(
+                     WOK_TARGETS.from_msg(wok[t]))]
+        return found[-1] if found else None
+    return probe.spin_until(ready, timeout, "wok targets projected with a guider scale other than the default")
+
+
 def test_wok_and_arms_equal_library(suite):
     s, probe, doc, targets = suite
-    stamps = _pairs(probe)
-    scales = {INST.site.scale} | {float(GUIDER_SCALE.from_msg(m)[0]["applied_scale"])
-                                  for m in probe.msgs[GUIDER_SCALE.name]}
-    t = stamps[-1]
+    _pairs(probe)
+    t = _wok_with_guider_scale(probe)
     wok = WOK_TARGETS.from_msg(probe.by_stamp(WOK_TARGETS)[t])
     brow = BORESIGHT.from_msg(probe.by_stamp(BORESIGHT)[t])[0]
     assert np.array_equal(wok["catalog_id"], targets["catalog_id"])
     fiber = targets["fiber_type"]
     ok_rows = wok["flags"] == 0
-    best = math.inf
-    for scale in scales:  # the field node used one of the applied scales it received
-        obs = INST.observation(ra=doc["ra"], dec=doc["dec"], position_angle=doc["position_angle"],
-                               time=unix_ns_to_jd(t), scale=scale, boresight=boresight_from_row(brow))
-        x, y, _ = INST.convert(targets["ra"], targets["dec"], from_frame="icrs", to_frame="wok", observation=obs,
-                               fiber=fiber, epoch=targets["epoch"])
-        best = min(best, float(np.max(np.hypot(x - wok["x_wok"], y - wok["y_wok"])[ok_rows])))
-    assert best < 1e-6, f"wok positions differ from the library by {best} mm"
+    scale, scale_stamp = scale_in_force(probe, wok, t)
+    assert scale_stamp > 0
+    assert (wok["scale"] == scale).all(), "the wok rows' scale column is not the scale named by their stamp"
+    obs = INST.observation(ra=doc["ra"], dec=doc["dec"], position_angle=doc["position_angle"],
+                           time=unix_ns_to_jd(t), scale=scale, boresight=boresight_from_row(brow))
+    x, y, _ = INST.convert(targets["ra"], targets["dec"], from_frame="icrs", to_frame="wok", observation=obs,
+                           fiber=fiber, epoch=targets["epoch"])
+    err = float(np.max(np.hypot(x - wok["x_wok"], y - wok["y_wok"])[ok_rows]))
+    assert err < 1e-6, f"wok positions differ from the library (scale {scale} in force, stamped {scale_stamp}) by {err} mm"
 
     ids, alpha, beta = joint_state_to_angles(probe.by_stamp(ROBOT_COMMANDS)[t])
     assert len(ids) == len(INST.robots) == 500
