@@ -93,8 +93,8 @@ def configure_ros_environment(environ=None, *, network=False, announce=True):
         environ.setdefault(name, value)
     if announce and not _announced:
         _announced = True
-        origin = {n: "set by the user" if n in user else "fps default" for n in (_RANGE, _PROFILE)}
-        origin["ROS_DOMAIN_ID"] = "set by the user" if "ROS_DOMAIN_ID" in user else "ROS default"
+        origin = {n: "from the environment" if n in user else "fps default" for n in (_RANGE, _PROFILE)}
+        origin["ROS_DOMAIN_ID"] = "from the environment" if "ROS_DOMAIN_ID" in user else "ROS default"
         if network and _RANGE not in user:
             origin[_RANGE] = "--network"
         try:

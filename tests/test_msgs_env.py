@@ -81,5 +81,5 @@ def test_each_process_says_once_which_range_and_profile_it_uses():
     assert "ROS_DOMAIN_ID 0 (ROS default)" in lines[0], lines
     p = subprocess.run([sys.executable, "-c", code], cwd=package_parent, capture_output=True, text=True, timeout=60,
                        env={**clean, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_DOMAIN_ID": "42"}, check=True)
-    assert "ROS discovery SUBNET (set by the user)" in p.stderr and "ROS_DOMAIN_ID 42 (set by the user)" in p.stderr, p.stderr
+    assert "ROS discovery SUBNET (from the environment)" in p.stderr and "ROS_DOMAIN_ID 42 (from the environment)" in p.stderr, p.stderr
     assert p.stdout == ""  # stdout stays the tool's own (fps-log ... | head)
