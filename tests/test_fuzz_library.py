@@ -120,6 +120,22 @@ def expect_shape(result, *inputs):
     assert result[0].shape == shape
 
 
+def plain(*arrays, limit=1e6):
+    """True where every array is finite and of modest size (the inputs a transform must serve)."""
+    out = np.ones(np.broadcast_shapes(*(np.shape(a) for a in arrays)), bool)
+    for a in arrays:
+        a = np.asarray(a, float)
+        out &= np.isfinite(a) & (np.abs(a) < limit)
+    return out
+
+
+def expect_ok(ok, valid, what):
+    """The contract's other half: a point the transform must serve comes back ``ok`` (bad points
+    flagged, good points never: NaN-and-flagged everywhere is not a pass)."""
+    valid = np.broadcast_to(valid, np.shape(ok))
+    assert np.asarray(ok)[valid].all(), f"{what}: {int((~np.asarray(ok)[valid]).sum())} valid points flagged not ok"
+
+
 def close(u, v, tol):
     u, v = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float))
     scale = np.maximum(1.0, np.maximum(np.abs(u), np.abs(v)))
@@ -163,6 +179,22 @@ def test_icrs_observed(cases, radec, wavelength, pmra):
     assert same_direction(ra_b[m], dec_b[m], ra2[m], dec2[m], 1e-6).all()
 
 
+@pytest.mark.parametrize("wavelength", ["boss", "apogee", "gfa"])
+def test_icrs_observed_serves_the_field(wavelength):
+    """The other half of the contract for the sky edge: targets of the field (above the horizon,
+    within 1.5 deg of the centre) come back ok, and close the round trip (bad points flagged is
+    not enough: NaN-and-flagged everywhere must fail)."""
+    g = np.linspace(-1.5, 1.5, 7)
+    ra = OBS.ra + g[:, None] / np.cos(np.radians(OBS.dec)) + 0 * g[None, :]
+    dec = OBS.dec + 0 * g[:, None] + g[None, :]
+    kw = dict(site="APO", time=TIME, wavelength=wavelength)
+    alt, az, ok = call(fc.icrs_to_observed, ra, dec, **kw)
+    assert OBS.boresight.alt > 30 and ok.all()
+    assert (np.abs(alt - OBS.boresight.alt) < 2.0).all()
+    ra2, dec2, ok2 = call(fc.observed_to_icrs, alt, az, **kw)
+    assert ok2.all() and same_direction(ra, dec, ra2, dec2, 1e-6).all()
+
+
 @FUZZ_SLOW
 @given(pairs(-100, 100, -400, 400))
 def test_observed_to_icrs(cases, altaz):
@@ -172,6 +204,7 @@ def test_observed_to_icrs(cases, altaz):
     expect_shape(res, alt, az)
     if res is not None:
         assert not res[2][~np.broadcast_to(np.abs(alt) <= 90, res[2].shape)].any()
+        expect_ok(res[2], plain(alt, az) & (np.asarray(alt) >= 5.0) & (np.asarray(alt) <= 89.0), "observed_to_icrs")
 
 
 _BAD_CONTEXT = [
@@ -212,8 +245,11 @@ def test_observed_field(cases, altaz, bs):
     if res is None:
         return
     phi, theta, ok = res
+    bs_ok = plain(*bs)
+    expect_ok(ok, plain(alt, az) & (np.abs(alt) <= 90) & bs_ok, "observed_to_field")
     back = call(fc.field_to_observed, phi, theta, **kw)
     alt2, az2, ok2 = back
+    expect_ok(ok2, ok & bs_ok, "field_to_observed of observed_to_field's output")
     m = ok & ok2
     a0, z0 = np.broadcast_to(alt, ok.shape), np.broadcast_to(az, ok.shape)
     # out-of-range angles are directions (alt 95 = alt 85 the other way): compare directions
@@ -229,6 +265,8 @@ def test_field_to_observed(cases, pt, bs):
     res = call(fc.field_to_observed, phi, theta, boresight_alt=bs[0], boresight_az=bs[1], parallactic_angle=bs[2],
                raises=mismatch(phi, theta))
     expect_shape(res, phi, theta)
+    if res is not None:
+        expect_ok(res[2], plain(phi, theta, *bs) & (np.asarray(phi) >= 0) & (np.asarray(phi) <= 180), "field_to_observed")
 
 
 # ------------------------------------------------------------------------ focal
@@ -245,9 +283,11 @@ def test_field_focal(cases, pt, site, wl):
         return
     x, y, ok = res
     p0 = np.broadcast_to(phi, ok.shape)
+    expect_ok(ok, plain(phi, theta) & (p0 >= 0) & (p0 <= fc.get_site(site).field_radius), "field_to_focal")
     edge = fc.get_site(site).field_radius * (1 + 4 * np.finfo(float).eps)  # rounding (fps_coords.focal)
     assert not ok[~((p0 >= 0) & (p0 <= edge))].any(), "ok beyond the field model"
     phi2, theta2, ok2 = call(fc.focal_to_field, x, y, site=site, wavelength=wl)
+    expect_ok(ok2, ok, "focal_to_field of field_to_focal's output")
     m = ok & ok2
     assert close(phi2[m], p0[m], 1e-9).all()
     x3, y3, _ = call(fc.field_to_focal, phi2, theta2, site=site, wavelength=wl)
@@ -260,6 +300,8 @@ def test_focal_to_field(cases, xy, inverse):
     cases()
     res = call(fc.focal_to_field, *xy, site="APO", wavelength="boss", inverse=inverse, raises=mismatch(*xy))
     expect_shape(res, *xy)
+    if res is not None:  # 300 mm: well inside the APO field model (1.5 deg, ~330 mm)
+        expect_ok(res[2], plain(*xy) & (np.hypot(*np.broadcast_arrays(*xy)) <= 300.0), "focal_to_field")
 
 
 @pytest.mark.parametrize("kw,field", [
@@ -294,8 +336,11 @@ def test_focal_wok(cases, xy, pa, scale):
     if res is None:
         return
     xw, yw, ok = res
+    sane = 0.5 <= scale <= 2.0  # beyond, x / scale may overflow (scale 1e-320): flagged, legitimately
+    expect_ok(ok, plain(x, y, pa) & sane, "focal_to_wok")
     back = call(fc.wok_to_focal, xw, yw, position_angle=pa, scale=scale)
     x2, y2, ok2 = back
+    expect_ok(ok2, plain(xw, yw, pa) & sane, "wok_to_focal")
     m = ok & ok2 & np.broadcast_to(np.abs(pa) < 1e6, ok.shape)
     x0, y0 = np.broadcast_to(x, ok.shape), np.broadcast_to(y, ok.shape)
     mag = np.maximum(np.abs(x0), np.abs(y0))
@@ -325,7 +370,9 @@ def test_wok_tangent(cases, xy, k):
     if res is None:
         return
     xt, yt, ok = res
+    expect_ok(ok, plain(x, y), "wok_to_tangent")
     x2, y2, ok2 = call(fc.tangent_to_wok, xt, yt, **frame)
+    expect_ok(ok2, plain(xt, yt), "tangent_to_wok")
     m = ok & ok2
     x0, y0 = np.broadcast_to(x, ok.shape), np.broadcast_to(y, ok.shape)
     mag = np.maximum(np.abs(x0), np.abs(y0))
@@ -364,7 +411,10 @@ def test_tangent_guide(cases, xy, bx, by):
     if res is None:
         return
     px, py, on = res
+    # inside the chip (the tangent frame's centre +- 13 mm: 2048 px of 13.5 um is +-13.824 mm)
+    expect_ok(on, plain(x, y) & (np.abs(x) < 13.0) & (np.abs(y) < 13.0), "tangent_to_guide")
     x2, y2, on2 = call(fc.guide_to_tangent, px, py, bin_x=bx, bin_y=by)
+    expect_ok(on2, on, "guide_to_tangent of tangent_to_guide's output")
     assert np.array_equal(on, on2 & on)
     x0, y0 = np.broadcast_to(x, on.shape), np.broadcast_to(y, on.shape)
     assert (close(x2[on], x0[on], 1e-9) & close(y2[on], y0[on], 1e-9)).all()
@@ -395,7 +445,11 @@ def test_positioner_tangent(cases, ab, k, fiber):
     x, y, ok = res
     b0 = np.broadcast_to(beta, ok.shape)
     assert not ok[~((b0 >= 0) & (b0 <= 180))].any(), "ok with beta outside [0, 180]"
+    expect_ok(ok, plain(alpha, beta) & (b0 >= 0) & (b0 <= 180), "positioner_to_tangent")
     a2, b2, ok2 = call(fc.tangent_to_positioner, x, y, **kin)
+    # (|alpha| < 1e6: at 1e308 deg, adding beta to alpha in radians is lost to rounding, so the
+    # forward lands on a position no pose in range reaches)
+    expect_ok(ok2, ok & plain(alpha, beta), "tangent_to_positioner of a pose's fibre position (it was reached)")
     m = ok & ok2
     x3, y3, ok3 = call(fc.positioner_to_tangent, a2, b2, **kin)
     assert ok3[m].all()
