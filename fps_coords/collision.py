@@ -78,13 +78,17 @@ TIP_SETBACK = 0.55
 #: (fps_coords.design.default_collision_model, plus its margin) all take them from here.
 ROBOT_BUFFER = 2.0
 FIDUCIAL_BUFFER = 1.5
-GFA_BUFFER = 0.5
+GFA_BUFFER = 2.0
 #: Half the side of a GFA chip (mm): 2048 px x 13.5 um / 2.
 GFA_CHIP_HALF_WIDTH = CCD_PIXELS * PIXEL_SIZE_UM / 2000.0
-#: Default GFA collision segment: the chip edge facing the robots (distance from the chip centre
-#: and half length, mm, GFA tangent frame).
-GFA_EDGE_DISTANCE = GFA_CHIP_HALF_WIDTH
-GFA_HALF_LENGTH = GFA_CHIP_HALF_WIDTH
+#: Default GFA collision segment: the face of the camera *housing* towards the robots (distance
+#: from the chip centre 51.8 mm, half length 56.5 mm, GFA tangent frame), with a 2 mm buffer --
+#: what the robot node has always guarded on a night: 36 outer robots per wok can reach the housing,
+#: none can reach the chip edge (13.824 mm), so guarding only the chip would let arms be commanded
+#: into the cameras. Model the chip alone with gfa_edge_distance = gfa_half_length =
+#: GFA_CHIP_HALF_WIDTH.
+GFA_EDGE_DISTANCE = 51.8
+GFA_HALF_LENGTH = 56.5
 #: Default fallback ("folded") pose (deg, commanded).
 FALLBACK_ALPHA, FALLBACK_BETA = 0.0, 180.0
 #: The collision defaults, by CollisionModel keyword.

@@ -42,8 +42,8 @@ def random_poses(instrument, idx, fiber, rng, margin=0.05):
 
 def default_collision_model(instrument, margin=0.0):
     """The collision model with the library's defaults (:data:`fps_coords.collision.COLLISION_DEFAULTS`,
-    also the robot node's parameter defaults): robot buffer 2 mm, fiducial 1.5 mm, GFA 0.5 mm on
-    the chip edge facing the robots.
+    also the robot node's parameter defaults): robot buffer 2 mm, fiducial 1.5 mm, GFA 2 mm on
+    the camera housing's face towards the robots (51.8 / 56.5 mm).
 
     ``margin`` (mm) is added to every buffer: designs are made with a 0.1 mm margin so that they
     stay collision-free as the targets drift over the wok during an observation (tens of um an hour).

@@ -20,14 +20,20 @@ from fps_coords.tangent import wok_to_tangent
 TOL = 1e-9  # mm
 
 
+#: The GFA modelled by its chip edge alone (0.5 mm buffer), which no robot can reach: the reference
+#: checks below compare robot-robot and robot-fiducial separations with no GFA term in the way. The
+#: library's default, the camera housing (51.8 / 56.5 mm, 2 mm), is tested with its own reference.
+CHIP_ONLY = dict(gfa_buffer=0.5, gfa_edge_distance=GFA_CHIP_HALF_WIDTH, gfa_half_length=GFA_CHIP_HALF_WIDTH)
+
+
 @pytest.fixture(scope="module")
 def apo():
-    return CollisionModel("APO")
+    return CollisionModel("APO", **CHIP_ONLY)
 
 
 @pytest.fixture(scope="module")
 def lco():
-    return CollisionModel("LCO")
+    return CollisionModel("LCO", **CHIP_ONLY)
 
 
 # --------------------------------------------------------------------------- an independent reference

@@ -7,9 +7,9 @@ commanded; "off": no check); ``collision_buffer`` (mm, every robot) with per-rob
 ``buffer_override_ids`` / ``buffer_override_values``; ``fiducial_buffer`` (mm); ``gfa_buffer`` (mm)
 and the GFA collision segment ``gfa_edge_distance`` / ``gfa_half_length`` (mm in the GFA tangent
 frame). Their defaults are the library's (fps_coords.collision.COLLISION_DEFAULTS, through
-``logic.ROBOT_DEFAULTS``): robot 2.0, fiducial 1.5, GFA 0.5 on the chip edge (13.824 / 13.824),
-which no robot can reach; set ``gfa_edge_distance`` / ``gfa_half_length`` / ``gfa_buffer`` to model
-the camera housing instead (e.g. 51.8 / 56.5 / 2.0, which 36 outer robots per wok can reach).
+``logic.ROBOT_DEFAULTS``): robot 2.0, fiducial 1.5, GFA 2.0 on the camera housing's face towards
+the robots (51.8 / 56.5, which 36 outer robots per wok can reach; the chip edge, 13.824 / 13.824,
+no robot can reach).
 
 Publishes ROBOT_COMMANDS (JointState, every robot, radians) and ROBOT_STATUS (flags:
 UNASSIGNED_PARKED, UNREACHABLE, COLLISION_FALLBACK) with the wok targets' stamp, and a
