@@ -50,7 +50,6 @@ def require_tool(available, what, how):
 
 def pytest_configure(config):
     global _claim, _log_dir
-    configure_ros_environment()
     if "ROS_LOG_DIR" not in os.environ:
         _log_dir = tempfile.mkdtemp(prefix="fps-roslog-")
         os.environ["ROS_LOG_DIR"] = _log_dir
@@ -62,6 +61,7 @@ def pytest_configure(config):
         _claim = domain_coordinator.domain_id()
         os.environ["ROS_DOMAIN_ID"] = str(_claim.__enter__())
         os.environ["_FPS_DOMAIN_CLAIMED_BY"] = str(os.getpid())
+    configure_ros_environment()  # after the claim, so the line it prints names the domain in use
 
 
 def pytest_unconfigure(config):
