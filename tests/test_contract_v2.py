@@ -94,6 +94,57 @@ def test_one_output_per_boresight_stamp_and_reset_on_a_clock_jump(join):
     assert len(published(join.add_boresight(bore(T0 - S, A), T0 - S, wall_now=0.0))) == 1
 
 
+def _pass(join, scale, early=False):
+    """One replay pass of a lockstep log: boresight k, then the guider's scale stamped k; the
+    clock's jump back (``join.reset()``) is seen after the pass's first scale when ``early``
+    (DDS delivers the clock and the scales on different topics)."""
+    out = []
+    for k, t in enumerate(sorted(scale)):
+        if k == 0 and not early:
+            join.reset()
+        out += published(join.add_boresight(bore(t, A), t, wall_now=0.0))
+        out += published(join.add_scale(t, scale[t]))
+        if k == 0 and early:
+            join.reset()
+    return out
+
+
+@pytest.mark.parametrize("early", [False, True])
+def test_replay_pass_after_a_clock_jump_uses_the_same_scales(early):
+    """``fps-replay --clock --loop``: the second pass is projected with exactly the scales of the
+    first, also when its first scale arrives before the jump is seen (the reset keeps the scales)."""
+    join = FieldJoin(FieldLogic(INST), wait_s=1.0)
+    join.add_targets(targets_of(A))
+    join.add_scale(T0 - S, INST.site.scale, exposure_ns=0)  # the guider's start-up row
+    scale = {T0 + k * S: 1.0 + 1e-5 * (k + 1) for k in range(4)}
+    first, second = dict(_pass(join, scale)), dict(_pass(join, scale, early=early))
+    assert sorted(first) == sorted(scale)
+    # a boresight delivered before the jump is seen is refused as stale, as it must be; every other
+    # stamp of the pass is answered
+    assert sorted(second) == sorted(scale)[1:] if early else sorted(scale)
+    for t, y in second.items():
+        x = first[t]
+        assert np.array_equal(x["scale_stamp_ns"], y["scale_stamp_ns"]) and np.array_equal(x["scale"], y["scale"])
+        assert np.array_equal(x["x_wok"], y["x_wok"], equal_nan=True)
+    last = sorted(scale)[-1]
+    assert int(second[last]["scale_stamp_ns"][0]) == sorted(scale)[-2]  # the scale stamped just before
+    assert float(second[last]["scale"][0]) == scale[sorted(scale)[-2]]
+
+
+def test_a_scale_sent_again_replaces_and_the_bound_drops_the_first_arrived():
+    join = FieldJoin(FieldLogic(INST), keep_scales=3)
+    join.add_scale(T0, 1.1)
+    join.add_scale(T0, 1.2)  # the same stamp again: replaced, not kept twice
+    assert join.scales == [(T0, 1.2)] and join.scale_for(T0 + 1) == (T0, 1.2)
+    for k in (1, 2, 3):
+        join.add_scale(T0 + k * S, 1.0 + k)
+    assert [t for t, _ in join.scales] == [T0 + S, T0 + 2 * S, T0 + 3 * S]  # T0 arrived first: dropped
+    join.reset()
+    join.add_scale(T0 - S, 0.5)  # after a jump back the newest arrival is the oldest stamp: kept
+    assert [t for t, _ in join.scales] == [T0 - S, T0 + 2 * S, T0 + 3 * S]
+    assert join.scale_for(T0) == (T0 - S, 0.5)
+
+
 def test_too_old_boresight_not_acted_on_by_the_node_clock():
     join = FieldJoin(FieldLogic(INST), max_age_s=5.0)
     join.add_targets(targets_of(A))

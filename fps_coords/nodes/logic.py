@@ -558,7 +558,8 @@ class FieldJoin:
         self.gate = InputGate("boresight", max_age_s)
         self.keep_designs, self.keep_scales = int(keep_designs), int(keep_scales)
         self.targets = {}  # design_id -> target columns, insertion order = arrival
-        self.scales = []  # (stamp ns, applied scale), sorted, bounded
+        self.scales = []  # (stamp ns, applied scale), sorted by stamp, one per stamp
+        self._arrivals = collections.OrderedDict()  # stamp -> None, in arrival order (the bound)
         self.pending = None  # dict(row, t, design, prev, deadline, waits_for)
         self.last_seen = None  # stamp of the last boresight received (answered or pending)
         self.before_last = None
@@ -588,8 +589,21 @@ class FieldJoin:
         """A guider scale stamped ``stamp``; ``exposure_ns`` 0 marks the guider's start-up row."""
         if exposure_ns == 0 or int(stamp) in self.recent:
             self.answering = True
-        bisect_insort(self.scales, (int(stamp), float(value)))
-        del self.scales[:-self.keep_scales]
+        stamp = int(stamp)
+        # A scale is a fact about its stamp: one sent again for the same stamp (a replay's next pass,
+        # a republished row) replaces it. The bound drops the scales that arrived first (not the
+        # oldest stamps: after a clock jump back the new scales are the oldest stamps).
+        k = bisect.bisect_left(self.scales, (stamp, -math.inf))
+        if k < len(self.scales) and self.scales[k][0] == stamp:
+            del self.scales[k]
+        bisect.insort(self.scales, (stamp, float(value)))
+        self._arrivals.pop(stamp, None)
+        self._arrivals[stamp] = None
+        while len(self._arrivals) > self.keep_scales:
+            old, _ = self._arrivals.popitem(last=False)
+            j = bisect.bisect_left(self.scales, (old, -math.inf))
+            if j < len(self.scales) and self.scales[j][0] == old:
+                del self.scales[j]
         p = self.pending
         if p is not None and p["waits_for"] == "scale" and self._scale_arrived(p["prev"]):
             return self._release(None)
@@ -648,12 +662,16 @@ class FieldJoin:
         return []
 
     def reset(self):
-        """The clock jumped backwards: forget the order (targets and scales stay)."""
+        """The clock jumped backwards: forget the order -- the boresight gate, the waiting boresight,
+        the previous stamps. Targets, scales and "answering" stay: they are facts about designs and
+        stamps, not order. A replay's next pass re-sends the same scales for the same stamps (they
+        replace the kept ones), and its first rows can be delivered before the jump is seen: wiping
+        the scales here made the second pass of ``fps-replay --clock --loop`` use other scales than
+        the first (a CI run caught it). A restarted simulation that sends different scales for the
+        same stamps replaces them likewise; one with other stamps should restart the field node."""
         self.gate.reset()
         self.pending = None
         self.last_seen = self.before_last = None
-        self.scales = []
-        self.answering = False
         self.recent.clear()
 
     # -- rules
@@ -688,10 +706,6 @@ class FieldJoin:
         except FPSError as exc:
             return out + [("problem", "projection", f"cannot project the targets: {exc}")]
         return out + [("resolve", "no_targets"), ("publish", p["t"], cols)]
-
-
-def bisect_insort(lst, item):
-    bisect.insort(lst, item)
 
 
 class ProblemEpisodes:
