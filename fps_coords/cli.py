@@ -22,7 +22,8 @@ guide          x_guide, y_guide
 
 Frames at or beyond ``tangent`` need the element: a ``positioner_id`` or ``hole_id`` column (or
 ``--robot``) for robots, a ``gfa_id`` column (or ``--gfa``) for guide cameras. The fibre comes
-from a ``fiber`` or ``fiber_type`` column (boss / apogee / metrology) or ``--fiber``. Every input column is copied
+from a ``fiber`` or ``fiber_type`` column (boss / apogee / metrology) or ``--fiber``; without either
+every row is converted for the boss fibre, and a note on stderr says so. Every input column is copied
 to the output; the output frame's columns follow, then ``ok`` (and with ``--stages`` every frame
 passed through with its own ``ok_<frame>``). Exit code 2 and a message naming the column / row
 on bad input.
@@ -111,16 +112,56 @@ def convert(args):
                     kw[m] = np.where(np.isnan(kw[m]), 2000.0, kw[m])
                 else:
                     kw[m] = np.nan_to_num(kw[m], nan=0.0)
-    if args.gfa is not None or "gfa_id" in cols:
-        kw["gfa"] = np.full(n, args.gfa, int) if args.gfa is not None else _numeric(cols, "gfa_id", args.input).astype(int)
-    elif args.robot is not None:
-        kw["robot"] = np.full(n, args.robot, object)
-    elif "positioner_id" in cols:
-        kw["robot"] = _numeric(cols, "positioner_id", args.input).astype(int)
-    elif "hole_id" in cols:
-        kw["robot"] = np.array(cols["hole_id"], dtype=object)
+    frames = (args.from_frame, args.to_frame)
+    lo, hi = sorted(FRAMES.index(f) for f in frames)
+    what = f"converting {args.from_frame} -> {args.to_frame}"
+
+    def robots():
+        if args.robot is not None:
+            return np.full(n, args.robot, object)
+        if "positioner_id" in cols:
+            return _numeric(cols, "positioner_id", args.input).astype(int)
+        if "hole_id" in cols:
+            return np.array(cols["hole_id"], dtype=object)
+        return None
+
+    def gfas():
+        if args.gfa is not None:
+            return np.full(n, args.gfa, int)
+        return _numeric(cols, "gfa_id", args.input).astype(int) if "gfa_id" in cols else None
+
+    if "guide" in frames:  # a guide camera's frame: only a GFA will do
+        gfa = gfas()
+        if gfa is None:
+            raise CliError(f"{what} needs the guide camera of each row: a 'gfa_id' column or --gfa N "
+                           f"(input {args.input!r} has columns {header})")
+        kw["gfa"] = gfa
+    elif "positioner" in frames:  # a robot's joint angles: only a robot will do
+        robot = robots()
+        if robot is None:
+            raise CliError(f"{what} needs the robot of each row: a 'positioner_id' (or 'hole_id') column or "
+                           f"--robot ID (input {args.input!r} has columns {header})")
+        kw["robot"] = robot
+    elif args.gfa is not None or "gfa_id" in cols:
+        kw["gfa"] = gfas()
+    elif robots() is not None:
+        kw["robot"] = robots()
+    elif hi >= FRAMES.index("tangent"):
+        raise CliError(f"{what} needs the element whose tangent frame it is: a 'positioner_id' (or 'hole_id') "
+                       f"column or --robot ID for a robot, a 'gfa_id' column or --gfa N for a guide camera "
+                       f"(input {args.input!r} has columns {header})")
     fiber_col = next((c for c in ("fiber", "fiber_type") if c in cols), None)
     fiber = np.array(cols[fiber_col]) if fiber_col and args.fiber is None else (args.fiber or "boss")
+    # the fibre sets the wavelength (refraction, field <-> focal) and the fibre's place on the robot
+    fiber_matters = "gfa" not in kw and ("positioner" in frames or (args.wavelength is None
+                                                                     and lo < FRAMES.index("focal")))
+    if fiber_matters and fiber_col is None and args.fiber is None:
+        print(f"fps-coords: input {args.input!r} has no 'fiber_type' (or 'fiber') column and no --fiber was given: "
+              f"every row is converted for the boss fibre", file=sys.stderr)
+    if lo < FRAMES.index("field") or (lo <= FRAMES.index("focal") and hi >= FRAMES.index("wok")):
+        if args.field_ra is None or args.field_dec is None or args.time is None:
+            raise CliError(f"{what} needs the pointing: --field-ra, --field-dec and --time "
+                           f"(and --position-angle, default 0)")
     obs = None
     if args.field_ra is not None or args.field_dec is not None:
         if args.field_ra is None or args.field_dec is None or args.time is None:
@@ -191,7 +232,8 @@ def build_parser():
     c.add_argument("--position-angle", type=float, default=0.0, help="deg, North through East to wok +y")
     c.add_argument("--scale", type=float, help="focal -> wok scale (default: the site's)")
     c.add_argument("--wavelength", help="boss / apogee / gfa or um (default: from the fibre)")
-    c.add_argument("--fiber", choices=("boss", "apogee", "metrology"), help="fibre for every row")
+    c.add_argument("--fiber", choices=("boss", "apogee", "metrology"),
+                   help="fibre for every row (default: the 'fiber_type' or 'fiber' column, else boss, said on stderr)")
     c.add_argument("--robot", help="positioner id or hole id for every row")
     c.add_argument("--gfa", type=int, help="GFA id (1-6) for every row")
     c.add_argument("--temperature", type=float, help="C (default: the site's)")

@@ -8,17 +8,50 @@
 compare recomputes every recorded command from the log's inputs with the nodes' own logic
 classes (``--live``: through freshly started field and robot node processes); audit checks the
 lineage of the whole log (contract v2). Exit status: 0 on success, 1 when compare finds larger
-differences or missing commands or audit finds a violation, 2 for a damaged or unreadable log.
+differences or missing commands or audit finds a violation, 2 for a damaged or unreadable log
+(``fps-log inspect --recover`` summarises what is readable of it), 141 when the reader of its
+output goes away (``fps-log inspect night.mcap | head``: no traceback).
 """
 
 import argparse
 import json
+import os
 import sys
 
 from .errors import LogError
 
 
+#: Exit status after the reader of stdout went away (``fps-log inspect ... | head``): 128 + SIGPIPE,
+#: what a shell reports for a command killed by a broken pipe.
+EXIT_BROKEN_PIPE = 141
+
+_PYTHON_HINT = "LogReader(path, recover=True)"
+
+
+def _cli_error(exc, opts):
+    """A LogError's text for the command line: the reader's Python hint (``LogReader(path,
+    recover=True)``) becomes the command that does it, ``fps-log inspect --recover <log>``."""
+    text = str(exc)
+    if _PYTHON_HINT in text:
+        text = text.replace(_PYTHON_HINT, f"'fps-log inspect --recover {opts.log}'")
+    return f"fps-log: {text}"
+
+
 def main(argv=None):
+    """``fps-log``; a closed stdout (``| head``) ends it quietly with :data:`EXIT_BROKEN_PIPE`."""
+    try:
+        code = _main(argv)
+        sys.stdout.flush()  # a broken pipe surfaces here, not at interpreter exit
+        return code
+    except BrokenPipeError:
+        # the standard way (Python docs, "Note on SIGPIPE"): no traceback, and stdout pointed at
+        # /dev/null so the interpreter's final flush does not raise again
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+
+
+def _main(argv=None):
     p = argparse.ArgumentParser(prog="fps-log", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     a = sub.add_parser("inspect", help="topics, types, counts, rates, time span, metadata")
@@ -76,7 +109,7 @@ def main(argv=None):
         print("\n".join(result.lines(opts.all_robots)))
         return 0 if result.ok else 1
     except LogError as exc:
-        print(f"fps-log: {exc}", file=sys.stderr)
+        print(_cli_error(exc, opts), file=sys.stderr)
         return 2
 
 

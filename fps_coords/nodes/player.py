@@ -2,7 +2,7 @@
 
 ``python -m fps_coords.nodes.player night.mcap [--speed 2 | --fast] [--clock] [--loop]
 [--topics /fps/boresight /fps/design/targets ...] [--remap /a:=/b ...] [--start S] [--end S]
-[--wait-subscribers SECONDS] [--ros-args ...]``
+[--wait-subscribers SECONDS] [--ack-timeout S] [--ros-args ...]``
 
 Timing: at the original log-time spacing divided by ``--speed`` (``--fast``: as fast as
 possible). ``--clock`` publishes ``/clock`` (best effort, every ``--clock-hz`` and before every
@@ -11,7 +11,18 @@ last ``/clock`` message logged before it: a night's sim time, which its stamps b
 cursor's log time when the log has no ``/clock``; the log's own ``/clock`` topic is then not
 replayed. With ``--loop`` the clock jumps back at every pass: nodes reset their ordering state. QoS: the contract's profile for suite
 topics (latched topics stay latched), else the recorded offered profile. ``--start``/``--end``
-are seconds from the log's start. Exits 0 when the log is played (never with ``--loop``).
+are seconds from the log's start.
+
+Delivery: on a reliable topic the player never has more messages unacknowledged than its
+publisher's history holds (1 for a latched topic, ``VOLATILE_WINDOW`` for a volatile one, whose
+history no late subscriber sees): when that many are out it
+waits (``Publisher.wait_for_all_acked``, up to ``--ack-timeout`` s) until every matched reliable
+subscriber has acknowledged them, so a fast replay (``--fast``) does not overwrite a message a
+subscriber has not received yet -- it goes as fast as the slowest reliable subscriber. At the end
+it waits for the last acknowledgements the same way. Messages whose acknowledgement timed out are
+counted per topic and printed; the exit code is then 1. (A best-effort topic is not paced; a
+subscriber whose own queue overflows before it takes its messages can still lose them.)
+Exits 0 when the log is played and acknowledged (never ends with ``--loop``).
 """
 
 import argparse
@@ -24,6 +35,13 @@ from ..log.msgdef import message_class
 from ..log.player import PlaybackPlan, parse_remaps
 from ..log.qos import topic_qos
 from . import NAMESPACE
+
+
+#: Default s to wait for the reliable subscribers' acknowledgements of one publisher's window.
+ACK_TIMEOUT_S = 5.0
+
+#: History depth of the player's reliable volatile publishers (messages out unacknowledged per topic).
+VOLATILE_WINDOW = 1000
 
 
 def build_parser():
@@ -40,6 +58,9 @@ def build_parser():
     p.add_argument("--loop", action="store_true")
     p.add_argument("--wait-subscribers", type=float, default=0.0,
                    help="wait up to this many s until every output topic has a subscriber")
+    p.add_argument("--ack-timeout", type=float, default=ACK_TIMEOUT_S, metavar="S",
+                   help=f"wait up to S s for reliable subscribers to acknowledge (default {ACK_TIMEOUT_S:g}); "
+                        "what times out is reported and the exit code is 1")
     p.add_argument("--network", action="store_true", help="discovery on the LAN (SUBNET) unless "
                    "ROS_AUTOMATIC_DISCOVERY_RANGE is set; default LOCALHOST")
     return p
@@ -49,17 +70,31 @@ class Player:
     """Publishes a :class:`PlaybackPlan` from ``node``; :meth:`step` publishes what is due and
     returns the seconds until the next item (None when finished)."""
 
-    def __init__(self, node, plan, clock=False, clock_hz=100.0):
+    def __init__(self, node, plan, clock=False, clock_hz=100.0, ack_timeout=ACK_TIMEOUT_S):
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
 
         from fps_msgs_py.topics import CLOCK_TOPIC
 
         self.node, self.plan, self.clock = node, plan, clock
         self.pubs = {}
+        self.window = {}  # reliable topic -> messages that may be out unacknowledged (its history depth)
         for out, type_name, src, qos_text in plan.outputs():
             if clock and src == CLOCK_TOPIC.name:
                 continue
-            self.pubs[out] = node.create_publisher(message_class(type_name), out, topic_qos(src, qos_text))
+            qos = topic_qos(src, qos_text)
+            if qos.reliability == ReliabilityPolicy.RELIABLE and qos.durability == DurabilityPolicy.VOLATILE:
+                # a volatile writer's history is only its retransmission window (a late subscriber
+                # gets none of it): a deep one lets a fast replay run ahead of the acknowledgements
+                qos = QoSProfile(history=qos.history, depth=max(int(qos.depth), VOLATILE_WINDOW),
+                                 reliability=qos.reliability, durability=qos.durability)  # a copy: not the contract's
+            self.pubs[out] = node.create_publisher(message_class(type_name), out, qos)
+            if qos.reliability == ReliabilityPolicy.RELIABLE:
+                self.window[out] = max(int(qos.depth), 1) if qos.history != HistoryPolicy.KEEP_ALL else 1000
+        self.ack_timeout = float(ack_timeout)
+        self.unacked = {t: 0 for t in self.window}  # published since the last confirmed acknowledgement
+        self.unconfirmed = {}  # topic -> messages whose acknowledgement timed out
+        self.ack_waits, self.ack_wait_s = 0, 0.0
         self._Clock = Clock
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC.name, CLOCK_TOPIC.qos) if clock else None
         self._items = plan.items()
@@ -101,9 +136,34 @@ class Player:
                     self.publish_clock()
                 pub.publish(data)
                 self.published += 1
+                if topic in self.unacked:
+                    self.unacked[topic] += 1
+                    if self.unacked[topic] >= self.window[topic]:  # its history is full of unacked messages
+                        self.await_acks(topic)
                 self.lateness.append(time.monotonic() - self.t0 - due)
             self._next = next(self._items, None)
         return None
+
+    def await_acks(self, topic):
+        """Wait until every reliable subscriber of ``topic`` acknowledged what was published on it
+        (or ``ack_timeout``: those messages are counted in :attr:`unconfirmed`); True when acked."""
+        from rclpy.duration import Duration
+
+        t0 = time.monotonic()
+        ok = self.pubs[topic].wait_for_all_acked(Duration(nanoseconds=int(self.ack_timeout * 1e9)))
+        self.ack_waits += 1
+        self.ack_wait_s += time.monotonic() - t0
+        if not ok:
+            self.unconfirmed[topic] = self.unconfirmed.get(topic, 0) + self.unacked[topic]
+        self.unacked[topic] = 0
+        return ok
+
+    def finish(self):
+        """Wait for the acknowledgement of everything still unacknowledged; {topic: unconfirmed}."""
+        for topic, n in self.unacked.items():
+            if n:
+                self.await_acks(topic)
+        return dict(self.unconfirmed)
 
     def wait_for_subscribers(self, executor, timeout):
         deadline = time.monotonic() + timeout
@@ -153,20 +213,24 @@ def main(args=None):
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        player = Player(node, plan, clock=opts.clock, clock_hz=opts.clock_hz)
+        player = Player(node, plan, clock=opts.clock, clock_hz=opts.clock_hz, ack_timeout=opts.ack_timeout)
         if opts.wait_subscribers > 0:
             player.wait_for_subscribers(executor, opts.wait_subscribers)
-        finished = player.run(executor, stop)
-        if finished:  # let reliable subscribers take the last messages before the publishers go
-            deadline = time.monotonic() + 0.5
-            while time.monotonic() < deadline and not stop.is_set():
-                executor.spin_once(timeout_sec=0.05)
-        print(f"player: published {player.published} messages", file=sys.stderr, flush=True)
+        t0 = time.monotonic()
+        player.run(executor, stop)
+        unconfirmed = {} if stop.is_set() else player.finish()  # the last window of every reliable topic, before the publishers go
+        wall = time.monotonic() - t0
+        print(f"player: published {player.published} messages in {wall:.2f} s "
+              f"({player.ack_waits} acknowledgement waits, {player.ack_wait_s:.2f} s)", file=sys.stderr, flush=True)
+        if unconfirmed:
+            print(f"player: NOT acknowledged within {player.ack_timeout:g} s by every reliable subscriber "
+                  f"(may be lost): {sum(unconfirmed.values())} messages: " +
+                  ", ".join(f"{t} {n}" for t, n in sorted(unconfirmed.items())), file=sys.stderr, flush=True)
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if unconfirmed else 0
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Recorder node: every suite topic (or a chosen set, or every discovered topic) to one MCAP log.
 
-``python -m fps_coords.nodes.recorder --ros-args -p output:=night.mcap [-p topics:="['/fps/boresight']"]
-[-p discover:=true] [-p metadata:="['observer=me']"]``
+``fps-record [-o night.mcap] [--topics /fps/boresight ...] [--discover] [--metadata observer=me ...]
+[--ros-args -p output:=night.mcap ...]`` (also ``python -m fps_coords.nodes.recorder``; ``--help``)
 
 Parameters (config/nodes/recorder.yaml): ``output`` (default ``fps-<UTC>.mcap``); ``topics``
 (``['all']``: every topic of fps_msgs_py.topics); ``discover`` (also record every other topic
@@ -148,8 +148,51 @@ class RecorderNode(FPSNode):
         super().destroy_node()
 
 
+def build_parser():
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="fps-record", description=__doc__.splitlines()[0],
+        epilog="Records until Ctrl-C (SIGINT) or SIGTERM, then finishes the file and prints the per-topic "
+               "counts. An option given here wins over the same parameter given with --ros-args.")
+    p.add_argument("-o", "--output", default=None, metavar="FILE", help="MCAP file to write (default fps-<UTC>.mcap)")
+    p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="topics to record (default: every "
+                   "suite topic)")
+    p.add_argument("--discover", action="store_true", default=None, help="also record every other topic seen")
+    p.add_argument("--metadata", nargs="+", default=None, metavar="KEY=VALUE", help="extra recording metadata")
+    p.add_argument("--network", action="store_true", help="discovery on the LAN (SUBNET) unless "
+                   "ROS_AUTOMATIC_DISCOVERY_RANGE is set; default LOCALHOST")  # acted on by _ros.run
+    return p
+
+
+def parameter_overrides(opts):
+    """rclpy Parameters of the command-line options that were given."""
+    from rclpy.parameter import Parameter
+
+    out = []
+    if opts.output is not None:
+        out.append(Parameter("output", Parameter.Type.STRING, opts.output))
+    if opts.topics is not None:
+        out.append(Parameter("topics", Parameter.Type.STRING_ARRAY, list(opts.topics)))
+    if opts.discover:
+        out.append(Parameter("discover", Parameter.Type.BOOL, True))
+    if opts.metadata is not None:
+        out.append(Parameter("metadata", Parameter.Type.STRING_ARRAY, list(opts.metadata)))
+    return out
+
+
 def main(args=None):
-    run(RecorderNode, args)
+    import functools
+
+    from rclpy.utilities import remove_ros_args
+
+    args = sys.argv if args is None else list(args)
+    opts = build_parser().parse_args(remove_ros_args(args)[1:])  # --help / a bad option: exits here, nothing recorded
+    if opts.metadata is not None:
+        bad = [m for m in opts.metadata if "=" not in m]
+        if bad:
+            build_parser().error(f"--metadata {bad}: expected key=value")
+    run(functools.partial(RecorderNode, parameter_overrides=parameter_overrides(opts)), args)
 
 
 if __name__ == "__main__":
