@@ -4,6 +4,7 @@ Each pass of the loop takes the clock back to the log's start; the nodes answer 
 exactly as the first -- without the reset every boresight of the second pass would be refused
 as stale (not after the last one used) or too old."""
 
+import collections
 import os
 import signal
 import subprocess
@@ -66,7 +67,13 @@ def test_replay_loop_is_answered_again_after_the_clock_jumps_back(night):
             stamps = [stamp_to_ns(m.header.stamp) for m in probe.msgs[ROBOT_COMMANDS.name]]
             return len({s for s in stamps if stamps.count(s) >= 2}) >= 20
 
-        probe.spin_until(repeated, 90, "the second pass of the loop to be commanded")
+        try:
+            probe.spin_until(repeated, 90, "the second pass of the loop to be commanded")
+        except AssertionError as exc:
+            stamps = [stamp_to_ns(m.header.stamp) for m in probe.msgs[ROBOT_COMMANDS.name]]
+            counts = collections.Counter(stamps)
+            raise AssertionError(f"{exc}: {len(stamps)} commands, {len(counts)} stamps, answered per stamp "
+                                 f"{sorted(counts.values())[-25:]}; first stamps {stamps[:12]}") from None
     finally:
         if player is not None:
             player.send_signal(signal.SIGINT)
