@@ -46,6 +46,19 @@ def test_recorded_clock_is_the_sim_clock(night):
     assert plan.clock_at(12345, None) == 12345
 
 
+def pass_s(night, boresights=31):
+    """Seconds of log time from the log's start that hold its first ``boresights`` boresights: a
+    pass of that length replays the same number of updates however fast the night was recorded (a
+    fixed 2.5 s held 15 updates of a night recorded under load, fewer than the 20 asked for)."""
+    from fps_coords.log.reader import LogReader
+
+    with LogReader(night) as r:
+        times = [m.log_time_ns for m in r.messages(topics=[BORESIGHT.name])]
+        start = r.start_ns
+    assert len(times) > boresights
+    return (times[boresights - 1] - start) / 1e9 + 0.05
+
+
 @pytest.mark.slow
 def test_replay_loop_is_answered_again_after_the_clock_jumps_back(night):
     probe = Probe()
@@ -57,7 +70,7 @@ def test_replay_loop_is_answered_again_after_the_clock_jumps_back(night):
         probe.spin_until(lambda: probe.node.count_publishers(ROBOT_COMMANDS.name) >= 1
                          and probe.node.count_subscribers(BORESIGHT.name) >= 1, 30, "the field and robot nodes")
         player = subprocess.Popen(
-            [sys.executable, "-m", "fps_coords.nodes.player", night, "--clock", "--loop", "--end", "2.5",
+            [sys.executable, "-m", "fps_coords.nodes.player", night, "--clock", "--loop", "--end", f"{pass_s(night):.3f}",
              "--topics", DESIGN_TARGETS.name, BORESIGHT.name, GUIDER_SCALE.name, "--wait-subscribers", "20"],
             env=child_environment(), start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
