@@ -211,6 +211,7 @@ def test_guider_expected_pixels_equal_library(suite):
 
 def test_restarted_node_picks_up_latched_design(suite):
     s, probe, _, _ = suite
+    _pairs(probe)  # the suite is up (run alone, or first on an xdist worker, the nodes may still be starting)
     assert s.restart("field") == 0
     n0 = len(probe.msgs[WOK_TARGETS.name])
     t_restart = probe.sim_ns()
