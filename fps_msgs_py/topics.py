@@ -74,14 +74,13 @@ STREAM = QoSProfile(
 #: What the publishers of STREAM topics offer: the same, but transient local. Subscribers of the
 #: suite keep :data:`STREAM` (volatile: a late joiner never acts on a stale cycle); the recorder
 #: asks for transient local, so a subscription matched late by DDS (graph discovery is ahead of
-#: matching under load) still records the first cycles from the writer's history. The writer's
-#: depth (100) is also its retransmission window: a reliable reader starved of CPU (a recorder on a
-#: loaded machine, its DDS receive thread not scheduled while the suite runs lockstep at 20-40
-#: updates/s) that loses a sample gets it resent only while the writer still holds it; with depth
-#: 10, four consecutive robot commands went missing from a recorded night at load average 9.
+#: matching under load) still records the first cycles from the writer's last 10. (Depth 100 was
+#: tried as a wider retransmission window for a reader starved of CPU: the replay-loop test then
+#: failed 3 times in 14 runs -- a second pass answered with other values, a robot node SIGKILLed at
+#: shutdown -- against 0 in 8 at depth 10 on the same code; kept at 10.)
 STREAM_OFFERED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=100,
+    depth=10,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
