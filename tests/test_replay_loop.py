@@ -20,7 +20,7 @@ from nodes_helpers import ROOT, Probe, assert_night_exited_cleanly  # noqa: E402
 from fps_coords.log.player import PlaybackPlan  # noqa: E402
 from fps_msgs_py.joints import joint_state_to_angles  # noqa: E402
 from fps_msgs_py.stamps import stamp_to_ns  # noqa: E402
-from fps_msgs_py.topics import BORESIGHT, DESIGN_TARGETS, GUIDER_SCALE, ROBOT_COMMANDS  # noqa: E402
+from fps_msgs_py.topics import BORESIGHT, DESIGN_TARGETS, GUIDER_SCALE, ROBOT_COMMANDS, WOK_TARGETS  # noqa: E402
 from launch_scripts.launch_suite import child_environment, launch  # noqa: E402
 from launch_scripts.night import run_night  # noqa: E402
 
@@ -103,6 +103,13 @@ def test_replay_loop_is_answered_again_after_the_clock_jumps_back(night):
         by.setdefault(stamp_to_ns(m.header.stamp), []).append(joint_state_to_angles(m))
     twice = [t for t, v in by.items() if len(v) >= 2]
     assert len(twice) >= 20
+    wok = {}
+    for m in probe.msgs[WOK_TARGETS.name]:
+        rows = WOK_TARGETS.from_msg(m)
+        wok.setdefault(stamp_to_ns(m.header.stamp), []).append(
+            (int(rows["scale_stamp_ns"][0]), float(rows["scale"][0])) if len(rows) else None)
     for t in twice:  # the second pass commands exactly what the first did
         (i0, a0, b0), (i1, a1, b1) = by[t][:2]
-        assert np.array_equal(i0, i1) and np.array_equal(a0, a1) and np.array_equal(b0, b1), t
+        assert np.array_equal(i0, i1) and np.array_equal(a0, a1) and np.array_equal(b0, b1), (
+            f"stamp {t}: the passes differ; (scale stamp, scale) of its wok tables per pass: {wok.get(t)}; "
+            f"of the stamps before: {[(u, wok[u]) for u in sorted(wok) if u < t][-3:]}")
