@@ -145,6 +145,29 @@ def test_a_scale_sent_again_replaces_and_the_bound_drops_the_first_arrived():
     assert join.scale_for(T0) == (T0 - S, 0.5)
 
 
+@pytest.mark.parametrize("order", ["targets, scale", "scale, targets"])
+def test_a_boresight_waiting_for_its_targets_then_waits_for_the_scale_in_force(order):
+    """A boresight that came before its design's targets is projected, once they come, with the
+    scale of the boresight before it -- the same output whichever of the two arrives first."""
+    join = FieldJoin(FieldLogic(INST), wait_s=1.0)
+    join.add_scale(T0 - 2 * S, INST.site.scale, exposure_ns=0)  # the guider is up
+    join.add_targets(targets_of(A))
+    assert len(published(join.add_boresight(bore(T0, A), T0, wall_now=0.0))) == 1
+    ev = join.add_boresight(bore(T0 + S, B), T0 + S, wall_now=0.0)  # field change: B's targets not here yet
+    assert published(ev) == [] and "no_targets" in problems(ev)
+    out = []
+    for what in order.split(", "):
+        if what == "targets":
+            out += published(join.add_targets(targets_of(B), wall_now=0.0))
+            if order.startswith("targets"):
+                assert out == []  # the guider's answer to boresight T0 has not come: keep waiting
+        else:
+            out += published(join.add_scale(T0, 1.00004))  # the guider's answer to boresight T0
+    (t, w), = out
+    assert t == T0 + S and set(w["design_id"]) == {B}
+    assert int(w["scale_stamp_ns"][0]) == T0 and float(w["scale"][0]) == 1.00004
+
+
 def test_too_old_boresight_not_acted_on_by_the_node_clock():
     join = FieldJoin(FieldLogic(INST), max_age_s=5.0)
     join.add_targets(targets_of(A))

@@ -567,7 +567,7 @@ class FieldJoin:
         self.recent = collections.deque(maxlen=256)  # stamps of the boresights received
 
     # -- inputs
-    def add_targets(self, cols):
+    def add_targets(self, cols, wall_now=None):
         ids = np.unique(np.asarray(cols["design_id"], np.int64))
         if len(ids) > 1:
             raise InputError(f"design targets mix designs {ids.tolist()}: refused")
@@ -582,7 +582,14 @@ class FieldJoin:
         out = []
         p = self.pending
         if p is not None and p["waits_for"] == "targets" and (p["design"] == d or d == EMPTY_DESIGN):
-            out += self._release(None)
+            if self._must_wait(p["prev"], None):
+                # Its targets came, but not yet the scale of the boresight before it: it waits for that
+                # too, as if the targets had been there (a replay pass whose targets came late otherwise
+                # projected its first update with an older scale than the next pass did).
+                p["waits_for"] = "scale"
+                p["deadline"] = (time.monotonic() if wall_now is None else wall_now) + self.wait_s
+            else:
+                out += self._release(None)
         return out
 
     def add_scale(self, stamp, value, wall_now=None, exposure_ns=None):
