@@ -168,6 +168,29 @@ def test_a_boresight_waiting_for_its_targets_then_waits_for_the_scale_in_force(o
     assert int(w["scale_stamp_ns"][0]) == T0 and float(w["scale"][0]) == 1.00004
 
 
+@pytest.mark.parametrize("scale_first", [True, False])
+def test_after_a_too_old_boresight_the_next_waits_for_its_scale(scale_first):
+    """A boresight refused as too old (a loaded node behind a fast sim clock) is still the one the
+    guider answers: the next boresight waits for that answer, so its scale does not depend on
+    whether the answer arrived before it."""
+    join = FieldJoin(FieldLogic(INST), wait_s=1.0, max_age_s=5.0)
+    join.add_scale(T0 - 2 * S, INST.site.scale, exposure_ns=0)  # the guider is up
+    join.add_targets(targets_of(A))
+    assert len(published(join.add_boresight(bore(T0, A), T0, now_ns=T0, wall_now=0.0))) == 1
+    join.add_scale(T0, 1.00001)
+    ev = join.add_boresight(bore(T0 + S, A), T0 + S, now_ns=T0 + 7 * S, wall_now=0.0)  # 6 s old: refused
+    assert published(ev) == [] and "old_boresight" in problems(ev)
+    out = []
+    if scale_first:
+        out += published(join.add_scale(T0 + S, 1.00003))
+    out += published(join.add_boresight(bore(T0 + 2 * S, A), T0 + 2 * S, now_ns=T0 + 7 * S, wall_now=0.0))
+    if not scale_first:
+        assert out == []  # waits for the answer to T0 + S
+        out += published(join.add_scale(T0 + S, 1.00003))
+    (t, w), = out
+    assert t == T0 + 2 * S and int(w["scale_stamp_ns"][0]) == T0 + S and float(w["scale"][0]) == 1.00003
+
+
 def test_too_old_boresight_not_acted_on_by_the_node_clock():
     join = FieldJoin(FieldLogic(INST), max_age_s=5.0)
     join.add_targets(targets_of(A))

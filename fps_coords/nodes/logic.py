@@ -626,6 +626,12 @@ class FieldJoin:
         t = int(t)
         bad = self.gate.refuse(t, now_ns)
         if bad is not None:
+            if bad[0] == "old_boresight" and (self.last_seen is None or t > self.last_seen):
+                # In order but too old to act on: the guider answers it all the same, so the next
+                # boresight waits for *its* scale (else it waited for an older one and the scale it got
+                # depended on arrival: a loaded replay's passes differed).
+                self.before_last, self.last_seen = self.last_seen, t
+                self.recent.append(t)
             return [("problem", *bad)]
         out = [("resolve", "stale_boresight"), ("resolve", "old_boresight")]
         if self.pending is not None:  # a newer boresight: the waiting one goes now (scale) or never (targets)
