@@ -85,6 +85,9 @@ STREAM_OFFERED = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+#: Reader queue of :attr:`Topic.queued_qos` (messages a busy node may fall behind by, per topic).
+READER_QUEUE_DEPTH = 10
+
 CLOCK = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
@@ -158,6 +161,19 @@ class Topic:
         """The profile the topic's publishers offer: :data:`STREAM_OFFERED` for STREAM topics
         (compatible with :data:`STREAM` subscribers), else :attr:`qos`."""
         return STREAM_OFFERED if self.qos is STREAM else self.qos
+
+    @property
+    def queued_qos(self):
+        """The profile a consumer that must act on *every* message asks for: :attr:`qos` with a
+        reader queue of :data:`READER_QUEUE_DEPTH` (for a latched topic the writer still keeps its
+        last 1 for a late joiner: depth is not part of QoS matching). A keep-last-1 reader loses a
+        boresight whenever the next one arrives while its node is still busy with the previous one
+        (a loaded replay lost two in a row, and the next update then waited for an older guider
+        scale)."""
+        if self.qos.depth >= READER_QUEUE_DEPTH:
+            return self.qos
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=READER_QUEUE_DEPTH,
+                          reliability=self.qos.reliability, durability=self.qos.durability)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

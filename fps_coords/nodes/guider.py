@@ -54,7 +54,7 @@ class GuiderNode(FPSNode):
         self.create_subscription(DESIGN_FIELD.msg_type, DESIGN_FIELD.name, self.on_field_id, DESIGN_FIELD.qos)
         self.create_subscription(DESIGN_GUIDE_STARS.msg_type, DESIGN_GUIDE_STARS.name, self.on_guide_stars,
                                  DESIGN_GUIDE_STARS.qos)
-        self.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, self.on_boresight, BORESIGHT.qos)
+        self.create_subscription(BORESIGHT.msg_type, BORESIGHT.name, self.on_boresight, BORESIGHT.queued_qos)
         self.create_subscription(GUIDER_CENTROIDS.msg_type, GUIDER_CENTROIDS.name, self.on_centroids,
                                  GUIDER_CENTROIDS.qos)
         self.publish_scale(dict(scale=math.nan, rotation=math.nan, offset_x=math.nan, offset_y=math.nan, rms=math.nan,
