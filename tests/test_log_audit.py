@@ -114,6 +114,26 @@ def test_command_without_its_boresight(night, tmp_path):
                                                                         "wok table without its boresight")]
 
 
+def test_a_command_without_its_status(night, tmp_path):
+    """Judged anywhere in a lockstep log and in the middle of a free-running one; the last update of a
+    free-running recording (stopped between the robot's command and its status) is a note."""
+    with LogReader(night) as r:
+        stamps = [stamp_to_ns(m.message.header.stamp) for m in r.messages([ROBOT_STATUS.name])]
+    for t, name in ((stamps[50], "mid"), (stamps[-1], "last")):
+        drop = lambda topic, msg, lt, t=t: ([] if topic == ROBOT_STATUS.name and stamp_to_ns(msg.header.stamp) == t  # noqa: E731
+                                            else [(msg, lt)])
+        path = rewrite(night, str(tmp_path / f"nostatus_{name}.mcap"), drop)
+        for lockstep in (True, False):
+            res = audit(path, lockstep=lockstep)
+            if name == "last" and not lockstep:
+                assert res.ok and any("ended mid-update" in n for n in res.notes), res.lines()
+            else:
+                got = [(v.stamp_ns, v.what) for v in res.violations]
+                want = [(t, "command without its robot status")] + (
+                    [(t, "boresight left unanswered (no robot status)")] if lockstep else [])
+                assert sorted(got) == sorted(want), (name, lockstep, res.lines())
+
+
 def test_a_scale_other_than_the_one_in_force(night, tmp_path):
     with LogReader(night) as r:
         scales = [(stamp_to_ns(m.message.header.stamp), float(GUIDER_SCALE.from_msg(m.message)[0]["applied_scale"]))

@@ -14,7 +14,8 @@ scale: its exposure by ``exposure_ns``). :func:`audit` checks, from the log alon
 * (lockstep runs) every boresight of a design is answered: wok table, status.
 
 A violation names the stamp, the topic and the design. What cannot be judged (records stamped
-before the recorder's first message of a topic) is counted as a note, never a violation.
+before the recorder's first message of a topic; in a free-running recording, commands after the
+last robot status: the suite stopped mid-update) is counted as a note, never a violation.
 """
 
 import bisect
@@ -197,6 +198,11 @@ def audit(path, lockstep=None):
 
     # robot status and commands
     res.commands = sum(commands.values())
+    # A free-running recording can end between the robot node's command and its status (the suite
+    # stopped mid-update): the last update's missing status is a note, not a violation. A lockstep
+    # run drains its last update before it stops, so there it is judged.
+    last_status = max(status) if status else None
+    cut = 0
     for t in sorted(set(status) | set(commands)):
         wd = wok.get(t, [(None,)])[0][0]
         for topic, n in ((ROBOT_STATUS.name, len(status.get(t, ()))), (ROBOT_COMMANDS.name, commands.get(t, 0))):
@@ -213,6 +219,9 @@ def audit(path, lockstep=None):
             if wd is not None and sd != wd:
                 res.add(t, ROBOT_STATUS.name, sd, f"robot status of design {sd} for a wok table of design {wd}")
         if t in commands and t not in status:
+            if not lockstep and (last_status is None or t > last_status):
+                cut += 1
+                continue
             res.add(t, ROBOT_COMMANDS.name, -1 if wd is None else wd, "command without its robot status")
 
     # lockstep: every boresight of a design answered
@@ -225,6 +234,9 @@ def audit(path, lockstep=None):
                 res.add(t, BORESIGHT.name, d, "boresight left unanswered (no wok table)")
             elif t not in status:
                 res.add(t, BORESIGHT.name, d, "boresight left unanswered (no robot status)")
+    if cut:
+        res.notes.append(f"{cut} command(s) after the last robot status: the free-running recording ended "
+                         f"mid-update (not judged)")
     if early:
         res.notes.append(f"{early} records reference inputs from before the recorder's first message (not judged)")
     return res
