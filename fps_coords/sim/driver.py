@@ -119,11 +119,26 @@ class NightDriver:
             offset_x=[float(tr.offset_mm[0])], offset_y=[float(tr.offset_mm[1])],
             temperature=[float(tr.weather.temperature(self.now_ns))]), self.now_ns))
 
-    def set_design(self, path):
+    def set_design(self, path, attempt_s=5.0):
+        """Give the design node ``path``. The request is sent again every ``attempt_s`` (up to the
+        driver's timeout): to a design node just restarted, whose service the graph shows before DDS
+        has matched its reply writer with us, the first answer can be lost -- a CI run waited 30 s
+        for it with the clock stopped and the night failed. Setting the same file twice is harmless."""
         if not self.params.wait_for_services(timeout_sec=self.timeout):
             raise FPSError("night driver: the design node's parameter service is not available")
-        fut = self.params.set_parameters([Parameter("design_file", value=str(path))])
-        self.spin_until(fut.done, self.timeout, "the design node to take the new design")
+        deadline = time.monotonic() + self.timeout
+        while True:
+            fut = self.params.set_parameters([Parameter("design_file", value=str(path))])
+            try:
+                self.spin_until(fut.done, max(0.1, min(attempt_s, deadline - time.monotonic())),
+                                "the design node to take the new design")
+                break
+            except NightInterrupted:
+                raise
+            except FPSError:
+                if time.monotonic() >= deadline:
+                    raise
+                self.log(f"night: the design node did not answer within {attempt_s:g} s; asking again")
         res = fut.result().results[0]
         if not res.successful:
             raise FPSError(f"night driver: design node refused {path!r}: {res.reason}")
