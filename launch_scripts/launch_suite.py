@@ -9,7 +9,8 @@ Each node process is ``<python> -m fps_coords.nodes.<name> --ros-args --params-f
 config/nodes/<name>.yaml -p k:=v ...`` started in its own session; the environment is
 ``os.environ`` plus the project's ROS defaults (LOCALHOST discovery, Fast DDS profile) where the
 user has not set them. SIGINT/SIGTERM are forwarded as SIGINT; a process still running after
-``term_after`` s gets SIGTERM, after ``kill_after`` s more SIGKILL.
+``term_after`` s gets SIGTERM, after ``kill_after`` s more SIGUSR1 (every node dumps its Python
+stacks to stderr) and SIGKILL.
 
 ``-p [node.]name=value`` overrides are typed by the parameter's declared type (the default of
 its ``declare(...)`` in the node's module, else its type in ``<params-dir>/<node>.yaml``): an
@@ -369,6 +370,8 @@ class Suite:
             alive = [p for p in procs.values() if p.poll() is None]
             if not alive or nxt is None:
                 break
+            if nxt == signal.SIGKILL:
+                self._before_kill({n: p for n, p in procs.items() if p.poll() is None})
             for p in alive:
                 try:
                     os.killpg(p.pid, nxt)  # its own session: take any children with it
@@ -377,6 +380,26 @@ class Suite:
         codes = {n: p.wait(timeout=5.0) for n, p in procs.items()}
         self.returncodes.update(codes)
         return codes
+
+    def _before_kill(self, alive):
+        """Say which processes did not stop after SIGINT and SIGTERM, and ask each for its Python
+        stacks (SIGUSR1: fps_coords.nodes._ros.enable_stack_dumps) before the SIGKILL, so the node
+        log shows where it was stuck."""
+        out = self.stderr if hasattr(self.stderr, "write") else sys.stderr
+        grace = self.term_after + self.kill_after
+        try:
+            print(f"launcher: {', '.join(alive)} still running {grace:g} s after the stop signal: "
+                  f"stacks requested (SIGUSR1), then SIGKILL", file=out, flush=True)
+        except (OSError, ValueError):
+            pass
+        for p in alive.values():
+            try:
+                p.send_signal(signal.SIGUSR1)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + 0.5  # faulthandler writes at once; give the pipe a moment
+        while time.monotonic() < deadline and any(p.poll() is None for p in alive.values()):
+            time.sleep(0.02)
 
     def shutdown(self, sig=signal.SIGINT):
         """Stop every process; returns {name: exit code}."""

@@ -96,7 +96,8 @@ def wait_recorder_ready(driver, timeout=60.0):
 def run_night(plan_path, *, speed=None, compose=False, output=None, rate_hz=None, record=True, workdir=None,
               keep_commands=False, stop=None, log=print, node_output=None):
     """Load, validate, run and summarise a night. Returns a dict: plan, slots, summary (dict),
-    lines (the report), output (MCAP path or None), codes (exit codes), interrupted, wall_s."""
+    lines (the report), output (MCAP path or None), codes (exit codes), interrupted, wall_s,
+    node_log (the nodes' output file, None when the caller gave ``node_output``)."""
     plan = load_plan(plan_path)  # PlanError before anything starts
     slots = plan.schedule(rate_hz)
     output = output or f"night-{plan.name}.mcap"
@@ -162,7 +163,8 @@ def run_night(plan_path, *, speed=None, compose=False, output=None, rate_hz=None
         if own_log:
             node_output.close()
     result = dict(plan=plan, slots=slots, output=output if recorder is not None else None, codes=codes,
-                  interrupted=interrupted, wall_s=wall_s, probed=summary)
+                  interrupted=interrupted, wall_s=wall_s, probed=summary,
+                  node_log=os.path.join(workdir, "nodes.log") if own_log else None)
     if recorder is not None and os.path.exists(output):
         from fps_coords.log.reader import LogReader
 

@@ -63,13 +63,12 @@ class Probe:
 
 
 def node_log_lines(res, contains=None):
-    """Lines of a ``run_night`` result's node log (``<output>.designs/nodes.log``), those holding
+    """Lines of a ``run_night`` result's node log (``res["node_log"]``), those holding
     ``contains`` if given (e.g. ``"recorder:"``: the recorder's per-topic counts and drops)."""
-    out = res.get("output")
-    if not out:
-        return []
-    path = os.path.join(os.path.splitext(os.path.abspath(out))[0] + ".designs", "nodes.log")
-    if not os.path.exists(path):
+    path = res.get("node_log")  # where run_night wrote it (its workdir, <output>.designs/ by default)
+    if not path and res.get("output"):
+        path = os.path.join(os.path.splitext(os.path.abspath(res["output"]))[0] + ".designs", "nodes.log")
+    if not path or not os.path.exists(path):
         return []
     with open(path, encoding="utf-8", errors="replace") as fh:
         return [ln.rstrip("\n") for ln in fh if contains is None or contains in ln]

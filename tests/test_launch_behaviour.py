@@ -263,3 +263,38 @@ def test_deliberate_restart_and_stop_are_not_unexpected_exits():
         th.join(timeout=10)
         s.shutdown()
         probe.close()
+
+
+_HANGING_NODE = r'''
+import sys, time
+from rclpy.node import Node
+from fps_coords.nodes import _ros
+class Stuck(Node):
+    def __init__(self):
+        super().__init__("fps_stuck_probe")
+        print("stuck probe up", flush=True)
+    def destroy_node(self):  # a teardown that never ends
+        while True:
+            time.sleep(0.1)
+_ros.run(Stuck, sys.argv)
+'''
+
+
+def test_a_node_that_will_not_stop_dumps_its_stacks_before_the_sigkill(tmp_path):
+    from launch_scripts.launch_suite import Suite
+
+    path = tmp_path / "nodes.log"
+    with open(path, "w", encoding="utf-8") as log:
+        suite = Suite({"stuck": [sys.executable, "-c", _HANGING_NODE]}, stdout=log, stderr=log,
+                      term_after=1.0, kill_after=1.0)
+        deadline = time.monotonic() + 30.0
+        while "stuck probe up" not in path.read_text() and time.monotonic() < deadline:
+            assert suite.processes["stuck"].poll() is None, path.read_text()
+            time.sleep(0.05)
+        assert "stuck probe up" in path.read_text(), "the probe node did not start in 30 s"
+        codes = suite.shutdown()
+    text = path.read_text()
+    assert codes == {"stuck": -signal.SIGKILL}, (codes, text)
+    assert "launcher: stuck still running 2 s after the stop signal: stacks requested (SIGUSR1), then SIGKILL" in text
+    dump = text.split("stacks requested", 1)[1]
+    assert "in destroy_node" in dump and "_ros.py" in dump, text  # where it was stuck, from the node itself

@@ -1,7 +1,9 @@
 """Shared rclpy plumbing of the fps_coords nodes: parameters with validation, problems
 reported once (log) and as /diagnostics, and the Jazzy-safe ``main``."""
 
+import faulthandler
 import math
+import signal
 import sys
 import time
 
@@ -231,11 +233,23 @@ def header_ns(msg):
     return stamp_to_ns(msg.header.stamp)
 
 
+SLOW_TEARDOWN_S = 3.0  # destroy_node + try_shutdown longer than this dumps the stacks
+STACK_DUMP_SIGNAL = signal.SIGUSR1
+
+
+def enable_stack_dumps():
+    """SIGUSR1 writes every thread's Python stack to stderr (a night's ``nodes.log``). The
+    launcher sends it to a process that is still running before it SIGKILLs it, so a node that
+    would not stop says where it was stuck."""
+    faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
+
+
 def run(node_class, args=None):
     """The Jazzy-safe main: init, spin, quiet on Ctrl-C / SIGTERM / shutdown races, always clean up."""
     args = sys.argv if args is None else args
     configure_ros_environment(network=wants_network(args))  # says which discovery range is in force
     rclpy.init(args=args)
+    enable_stack_dumps()
     node = None
     try:
         node = node_class()
@@ -246,10 +260,15 @@ def run(node_class, args=None):
         if rclpy.ok():
             raise
     finally:
-        if node is not None:
-            try:
-                node.destroy_node()
-            except Exception:  # noqa: BLE001 - the same shutdown race, met while tearing down
-                if rclpy.ok():
-                    raise
-        rclpy.try_shutdown()
+        # The same for a teardown slower than SLOW_TEARDOWN_S (it is ~0.1 s when all is well).
+        faulthandler.dump_traceback_later(SLOW_TEARDOWN_S, exit=False)
+        try:
+            if node is not None:
+                try:
+                    node.destroy_node()
+                except Exception:  # noqa: BLE001 - the same shutdown race, met while tearing down
+                    if rclpy.ok():
+                        raise
+            rclpy.try_shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()

@@ -6,6 +6,7 @@ then ``--params-json '{"<node>": {"<name>": value}}'``; ``--ros-args -p`` rules 
 """
 
 import argparse
+import faulthandler
 import importlib
 import json
 import os
@@ -22,6 +23,7 @@ from fps_msgs_py import configure_ros_environment
 from fps_msgs_py.env import wants_network
 
 from . import NODE_NAMES
+from ._ros import SLOW_TEARDOWN_S, enable_stack_dumps
 
 NODE_CLASSES = dict(design="DesignNode", pointing="PointingNode", field="FieldNode", robot="RobotNode",
                     guider="GuiderNode", camera="CameraNode", markers="MarkersNode")
@@ -74,6 +76,7 @@ def main(args=None):
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    enable_stack_dumps()
     user = rclpy.utilities.remove_ros_args(args)[1:]
     p = argparse.ArgumentParser(prog="fps-compose", description=__doc__.splitlines()[0])
     p.add_argument("nodes", nargs="*", help=f"nodes to run (default all): {' '.join(NODE_NAMES)}")
@@ -94,10 +97,14 @@ def main(args=None):
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     finally:
-        executor.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
+        faulthandler.dump_traceback_later(SLOW_TEARDOWN_S, exit=False)  # a slow teardown says where
+        try:
+            executor.shutdown()
+            for n in nodes:
+                n.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
 
 
 if __name__ == "__main__":
