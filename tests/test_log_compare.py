@@ -49,7 +49,11 @@ def test_compare_reproduces_recorded_commands(night):
     assert counts[ROBOT_COMMANDS.name] >= 5 and counts["/clock"] > 0
     # offline (the default): the nodes' logic classes straight from the log, every command, exactly
     off = compare_offline(night)
-    assert off.ok and off.n_commands == counts[ROBOT_COMMANDS.name] and off.max_deg == 0.0, off.lines()
+    # every command is compared, except any whose boresight the recorder never had because it
+    # matched the pointing node's (latched, keep-last-1) writer after it: those are stamped before
+    # the log's first boresight (test_compare_offline_judges_a_gap_but_not_the_recording_start)
+    assert off.ok and off.n_commands + off.early == counts[ROBOT_COMMANDS.name] and off.max_deg == 0.0, off.lines()
+    assert off.n_commands >= 5
     assert off.wok_um == 0.0 and len(off.per_robot) == 500
     # the free-running log's lineage is clean too (one command per update, no mixed designs)
     res = audit(night)
@@ -130,3 +134,41 @@ def test_compare_replays_the_last_of_two_boresights_with_one_stamp(night, tmp_pa
     assert done
     result = compare(dup, 1e-9)
     assert result.ok, result.lines()
+
+
+def _without_boresight(night, path, index):
+    """A copy of the night log without its ``index``-th boresight; returns that boresight's stamp."""
+    from fps_msgs_py.stamps import stamp_to_ns
+    from fps_msgs_py.topics import BORESIGHT
+
+    r = LogReader(night)
+    w = LogWriter(path, r.metadata)
+    for t in r.topics():
+        w.add_topic(t.name, t.type)
+    k, dropped = 0, None
+    for m in r.messages():
+        if m.topic == BORESIGHT.name:
+            k += 1
+            if k - 1 == index:
+                dropped = stamp_to_ns(m.message.header.stamp)
+                continue
+        w.write(m.topic, serialize_message(m.message), m.log_time_ns, m.publish_time_ns)
+    w.close()
+    assert dropped is not None
+    return dropped
+
+
+def test_compare_offline_judges_a_gap_but_not_the_recording_start(night, tmp_path):
+    """The audit's rule, in compare: a command whose boresight is stamped before the recorder's
+    first boresight is not compared (the recording began after it: counted in ``early``); a
+    boresight missing later in the log is a failure naming its stamp."""
+    base = compare_offline(night)
+    first = _without_boresight(night, str(tmp_path / "start.mcap"), 0)
+    start = compare_offline(str(tmp_path / "start.mcap"))
+    assert start.ok, start.lines()
+    assert start.early == base.early + 1 and start.n_commands == base.n_commands - 1
+    assert any("not compared: " in ln for ln in start.lines())
+    gap = _without_boresight(night, str(tmp_path / "gap.mcap"), 3)
+    mid = compare_offline(str(tmp_path / "gap.mcap"))
+    assert not mid.ok and mid.missing == [gap] and mid.early == base.early, mid.lines()
+    assert first < gap

@@ -25,6 +25,7 @@ class CompareResult:
     tolerance_deg: float
     wok_um: float = 0.0  # largest recomputed - recorded wok position, um (offline mode)
     tolerance_um: float = math.inf
+    early: int = 0  # commands whose inputs are stamped before the recorder's first of that topic (not compared)
 
     @property
     def max_deg(self):
@@ -44,6 +45,10 @@ class CompareResult:
         rows = sorted(self.per_robot.items()) if all_robots else \
             [(r, d) for r, d in sorted(self.per_robot.items()) if d > self.tolerance_deg]
         out.extend(f"robot {r}: {d:.3e} deg" for r, d in rows)
+        if self.early:
+            out.append(f"not compared: {self.early} command(s) at the start of the recording whose boresight or "
+                       f"wok table is stamped before the recorder's first message of that topic (the recording "
+                       f"began after them)")
         if self.missing:
             out.append(f"missing: no recomputed command for {len(self.missing)} stamps (first {self.missing[0]} ns)")
         if math.isfinite(self.tolerance_um):
@@ -83,7 +88,10 @@ def compare_offline(path, tolerance_deg=1e-9, *, params=None, tolerance_um=1e-6)
     :class:`~fps_coords.nodes.logic.FieldLogic` and the robot node's :func:`robot_logic`
     (``config/nodes/robot.yaml`` + ``params``). The recomputed wok positions must equal the
     recorded ones within ``tolerance_um`` and the angles within ``tolerance_deg``. That the scale
-    named was the one in force is the audit's job (``fps-log audit``)."""
+    named was the one in force is the audit's job (``fps-log audit``). A command whose boresight or
+    wok table is missing and stamped before the recorder's first message of that topic (the
+    recording began after it) is counted in ``early``, not compared, as the audit does; a missing
+    input later in the log is a failure (``missing``)."""
     import numpy as np
 
     from fps_msgs_py.joints import joint_state_to_angles
@@ -101,8 +109,10 @@ def compare_offline(path, tolerance_deg=1e-9, *, params=None, tolerance_um=1e-6)
                 raise LogError(f"the log has no {needed} messages to compare with", path=reader.path)
         site = reader.metadata.get("recording", {}).get("site", "APO")
         targets, bores, lineage, recorded = {}, {}, {}, {}
+        first = {}  # topic -> stamp of the recorder's first message (what it can have missed is before it)
         for m in reader.messages([DESIGN_TARGETS.name, BORESIGHT.name, WOK_TARGETS.name, ROBOT_COMMANDS.name]):
             t = stamp_to_ns(m.message.header.stamp)
+            first.setdefault(m.topic, t)
             if m.topic == DESIGN_TARGETS.name:
                 rows = DESIGN_TARGETS.from_msg(m.message)
                 if len(rows):
@@ -119,10 +129,15 @@ def compare_offline(path, tolerance_deg=1e-9, *, params=None, tolerance_um=1e-6)
     inst = Instrument(site)
     field = FieldLogic(inst)
     robot, _ = robot_logic(inst, {**node_parameters("robot"), **(params or {}).get("robot", {})})
-    per_robot, missing, n, wok_um = {}, [], 0, 0.0
+    per_robot, missing, n, wok_um, early = {}, [], 0, 0.0, 0
     for t in sorted(recorded):
-        n += 1
         row, w = bores.get(t), lineage.get(t)
+        # The audit's rule: an input stamped before the recorder's first message of its topic can
+        # have been missed by the recording (a live recorder matched after it), not by the suite.
+        if (row is None and t < first[BORESIGHT.name]) or (w is None and t < first[WOK_TARGETS.name]):
+            early += 1
+            continue
+        n += 1
         if row is None or w is None or (len(w) and int(w["design_id"][0]) not in targets):
             missing.append(t)
             continue
@@ -147,7 +162,7 @@ def compare_offline(path, tolerance_deg=1e-9, *, params=None, tolerance_um=1e-6)
             if np.isnan(d):
                 d = 0.0 if (np.isnan(a0[k]) and np.isnan(a1[j])) else math.inf
             per_robot[int(i)] = max(per_robot.get(int(i), 0.0), float(d))
-    res = CompareResult(per_robot, n, missing, tolerance_deg)
+    res = CompareResult(per_robot, n, missing, tolerance_deg, early=early)
     res.wok_um, res.tolerance_um = wok_um, tolerance_um
     return res
 
