@@ -136,8 +136,8 @@ def test_compare_replays_the_last_of_two_boresights_with_one_stamp(night, tmp_pa
     assert result.ok, result.lines()
 
 
-def _without_boresight(night, path, index):
-    """A copy of the night log without its ``index``-th boresight; returns that boresight's stamp."""
+def _without_boresights(night, path, drop):
+    """A copy of the night log without the boresights whose stamp ``drop(stamp)`` is true."""
     from fps_msgs_py.stamps import stamp_to_ns
     from fps_msgs_py.topics import BORESIGHT
 
@@ -145,30 +145,31 @@ def _without_boresight(night, path, index):
     w = LogWriter(path, r.metadata)
     for t in r.topics():
         w.add_topic(t.name, t.type)
-    k, dropped = 0, None
     for m in r.messages():
-        if m.topic == BORESIGHT.name:
-            k += 1
-            if k - 1 == index:
-                dropped = stamp_to_ns(m.message.header.stamp)
-                continue
+        if m.topic == BORESIGHT.name and drop(stamp_to_ns(m.message.header.stamp)):
+            continue
         w.write(m.topic, serialize_message(m.message), m.log_time_ns, m.publish_time_ns)
     w.close()
-    assert dropped is not None
-    return dropped
+    return path
 
 
 def test_compare_offline_judges_a_gap_but_not_the_recording_start(night, tmp_path):
     """The audit's rule, in compare: a command whose boresight is stamped before the recorder's
     first boresight is not compared (the recording began after it: counted in ``early``); a
     boresight missing later in the log is a failure naming its stamp."""
+    from fps_msgs_py.stamps import stamp_to_ns
+
     base = compare_offline(night)
-    first = _without_boresight(night, str(tmp_path / "start.mcap"), 0)
-    start = compare_offline(str(tmp_path / "start.mcap"))
+    cmds = sorted(stamp_to_ns(m.message.header.stamp) for m in LogReader(night).messages([ROBOT_COMMANDS.name]))
+    answered = cmds  # every command stamp, in order; the first base.early of them are not compared
+    assert len(answered) - base.early >= 5, base.lines()
+    first = answered[base.early]  # the first command the base compares
+    # the recording "began" after the first compared command's boresight: all boresights up to it gone
+    start = compare_offline(_without_boresights(night, str(tmp_path / "start.mcap"), lambda t: t <= first))
     assert start.ok, start.lines()
-    assert start.early == base.early + 1 and start.n_commands == base.n_commands - 1
+    assert start.early == base.early + 1 and start.n_commands == base.n_commands - 1, (base.lines(), start.lines())
     assert any("not compared: " in ln for ln in start.lines())
-    gap = _without_boresight(night, str(tmp_path / "gap.mcap"), 3)
-    mid = compare_offline(str(tmp_path / "gap.mcap"))
+    # a boresight missing in the middle of the log: a failure naming its stamp
+    gap = answered[base.early + 3]
+    mid = compare_offline(_without_boresights(night, str(tmp_path / "gap.mcap"), lambda t: t == gap))
     assert not mid.ok and mid.missing == [gap] and mid.early == base.early, mid.lines()
-    assert first < gap
