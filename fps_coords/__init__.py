@@ -29,6 +29,7 @@ from .focal import field_to_focal, focal_to_field
 from .guide import guide_to_tangent, tangent_to_guide
 from .iers import IERSRangeWarning
 from .instrument import FRAMES, Instrument, Observation
+from .paths import PathPlan, PathStatus, max_arm_speed, plan_fold, plan_paths, sample_interval, verify_path
 from .positioner import positioner_to_tangent, tangent_to_positioner
 from .sites import Site, get_site
 from .sky import AstrometryContext, Boresight, boresight, icrs_to_observed, observed_to_icrs
@@ -44,4 +45,5 @@ __all__ = [
     "field_to_focal", "field_to_observed", "focal_to_field", "focal_to_wok", "get_site", "guide_to_tangent",
     "icrs_to_observed", "load_metrology", "observed_to_field", "observed_to_icrs", "positioner_to_tangent",
     "tangent_to_guide", "tangent_to_positioner", "tangent_to_wok", "wok_to_focal", "wok_to_tangent",
+    "PathPlan", "PathStatus", "max_arm_speed", "plan_fold", "plan_paths", "sample_interval", "verify_path",
 ]
