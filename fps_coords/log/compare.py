@@ -63,6 +63,23 @@ def _wrap(d):
     return (d + 180.0) % 360.0 - 180.0
 
 
+def _accumulate(per_robot, recorded, recomputed):
+    """Fold one command's differences into ``per_robot`` (id -> largest |difference|, deg):
+    ``recorded`` and ``recomputed`` are (ids, alpha, beta) in deg; alpha differences wrap at 360;
+    a robot missing from the recomputed command, or NaN on one side only, counts as infinite."""
+    import numpy as np
+
+    ids0, a0, b0 = recorded
+    ids1, a1, b1 = recomputed
+    pos = {int(i): k for k, i in enumerate(ids1)}
+    for k, i in enumerate(np.asarray(ids0).tolist()):
+        j = pos.get(int(i))
+        d = math.inf if j is None else max(abs(_wrap(a1[j] - a0[k])), abs(b1[j] - b0[k]))
+        if np.isnan(d):
+            d = 0.0 if (np.isnan(a0[k]) and np.isnan(a1[j])) else math.inf
+        per_robot[int(i)] = max(per_robot.get(int(i), 0.0), float(d))
+
+
 def node_parameters(name, params_dir=None):
     """``ros__parameters`` of ``config/nodes/<name>.yaml`` (what the launcher gives the node)."""
     import os
@@ -152,16 +169,9 @@ def compare_offline(path, tolerance_deg=1e-9, *, params=None, tolerance_um=1e-6)
         else:
             cols = {k: w[k] for k in w.dtype.names}
         status, _ = robot.compute(cols)
-        ids0, a0, b0 = recorded[t]
         # through radians and back, as the command travels (JointState), so equal means 0.0
         a1, b1 = np.degrees(np.radians(status["alpha"])), np.degrees(np.radians(status["beta"]))
-        pos = {int(i): k for k, i in enumerate(status["positioner_id"])}
-        for k, i in enumerate(ids0.tolist()):
-            j = pos.get(int(i))
-            d = math.inf if j is None else max(abs(_wrap(a1[j] - a0[k])), abs(b1[j] - b0[k]))
-            if np.isnan(d):
-                d = 0.0 if (np.isnan(a0[k]) and np.isnan(a1[j])) else math.inf
-            per_robot[int(i)] = max(per_robot.get(int(i), 0.0), float(d))
+        _accumulate(per_robot, recorded[t], (status["positioner_id"], a1, b1))
     res = CompareResult(per_robot, n, missing, tolerance_deg, early=early)
     res.wok_um, res.tolerance_um = wok_um, tolerance_um
     return res
@@ -253,15 +263,7 @@ def compare(path, tolerance_deg=1e-9, *, timeout_s=30.0, params=None, resend_s=1
             if stamp not in got:
                 missing.append(stamp)
                 continue
-            ids0, a0, b0 = recorded[stamp]
-            ids1, a1, b1 = joint_state_to_angles(got[stamp])
-            pos = {int(i): k for k, i in enumerate(ids1)}
-            for k, i in enumerate(ids0.tolist()):
-                j = pos.get(int(i))
-                d = math.inf if j is None else max(abs(_wrap(a1[j] - a0[k])), abs(b1[j] - b0[k]))
-                if np.isnan(d):
-                    d = 0.0 if (np.isnan(a0[k]) and np.isnan(a1[j])) else math.inf
-                per_robot[int(i)] = max(per_robot.get(int(i), 0.0), float(d))
+            _accumulate(per_robot, recorded[stamp], joint_state_to_angles(got[stamp]))
     finally:
         suite.shutdown()
         executor.shutdown()
