@@ -100,16 +100,20 @@ def scale_in_force(probe, wok, t):
 def _wok_with_guider_scale(probe, timeout=40.0):
     """The stamp of the newest wok targets projected with a guider scale whose value is not the site
     default (so that a wrong scale shows: 1 ppm is 0.3 um at the wok edge), that also has
-    boresight, commands and status."""
+    boresight, commands and status -- and whose guider scale (named by stamp in the lineage) has
+    reached the probe too: the field node can use a scale before the probe's own reader of that
+    topic has delivered it, so the test waits for it; a scale never published still fails (the
+    wait times out)."""
     def ready():
         common = (probe.by_stamp(BORESIGHT).keys() & probe.by_stamp(WOK_TARGETS).keys()
                   & probe.by_stamp(ROBOT_COMMANDS).keys() & probe.by_stamp(ROBOT_STATUS).keys())
-        wok = probe.by_stamp(WOK_TARGETS)
+        wok, scales = probe.by_stamp(WOK_TARGETS), probe.by_stamp(GUIDER_SCALE)
         found = [t for t in sorted(common)
-                 if (lambda w: w["scale_stamp_ns"][0] > 0 and w["scale"][0] != INST.site.scale)(
-                     WOK_TARGETS.from_msg(wok[t]))]
+                 if (lambda w: w["scale_stamp_ns"][0] > 0 and w["scale"][0] != INST.site.scale
+                     and int(w["scale_stamp_ns"][0]) in scales)(WOK_TARGETS.from_msg(wok[t]))]
         return found[-1] if found else None
-    return probe.spin_until(ready, timeout, "wok targets projected with a guider scale other than the default")
+    return probe.spin_until(ready, timeout, "wok targets projected with a guider scale other than the default, "
+                                            "that scale received by the probe too")
 
 
 def test_wok_and_arms_equal_library(suite):
