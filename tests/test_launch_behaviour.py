@@ -298,3 +298,47 @@ def test_a_node_that_will_not_stop_dumps_its_stacks_before_the_sigkill(tmp_path)
     assert "launcher: stuck still running 2 s after the stop signal: stacks requested (SIGUSR1), then SIGKILL" in text
     dump = text.split("stacks requested", 1)[1]
     assert "in destroy_node" in dump and "_ros.py" in dump, text  # where it was stuck, from the node itself
+
+
+_MIDDLEWARE_STUCK_NODE = r'''
+import sys, time
+import rclpy.node
+from fps_coords.nodes import _ros
+class Probe(_ros.FPSNode):
+    def __init__(self):
+        super().__init__("fps_teardown_probe")
+        print("teardown probe up", flush=True)
+def stuck(self):  # stands in for rcl's node fini never returning
+    print("in rclpy teardown", flush=True)
+    while True:
+        time.sleep(0.1)
+rclpy.node.Node.destroy_node = stuck
+_ros.run(Probe, sys.argv)
+'''
+
+
+def test_a_middleware_teardown_that_hangs_is_bounded_and_said(tmp_path):
+    """FPSNode's own closing runs in full; the rclpy/DDS teardown after it is cut at
+    TEARDOWN_LIMIT_S with a line naming the node, the process exits 0 before the launcher's
+    SIGTERM, and the slow-teardown stack dump shows where it was."""
+    from launch_scripts.launch_suite import Suite
+
+    from fps_coords.nodes._ros import TEARDOWN_LIMIT_S
+
+    path = tmp_path / "nodes.log"
+    with open(path, "w", encoding="utf-8") as log:
+        suite = Suite({"probe": [sys.executable, "-c", _MIDDLEWARE_STUCK_NODE]}, stdout=log, stderr=log)
+        deadline = time.monotonic() + 30.0
+        while "teardown probe up" not in path.read_text() and time.monotonic() < deadline:
+            assert suite.processes["probe"].poll() is None, path.read_text()
+            time.sleep(0.05)
+        assert "teardown probe up" in path.read_text(), "the probe node did not start in 30 s"
+        t0 = time.monotonic()
+        codes = suite.shutdown()
+        took = time.monotonic() - t0
+    text = path.read_text()
+    assert codes == {"probe": 0}, (codes, text)
+    assert TEARDOWN_LIMIT_S <= took < suite.term_after, (took, text)  # bounded, and before any SIGTERM
+    assert "in rclpy teardown" in text and "still running" not in text, text
+    assert "fps_teardown_probe: ROS middleware teardown did not finish in 4 s (stacks above): exiting without it" in text
+    assert "in stuck" in text.split("Timeout (0:00:03)!", 1)[1], text

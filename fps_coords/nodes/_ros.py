@@ -3,8 +3,10 @@ reported once (log) and as /diagnostics, and the Jazzy-safe ``main``."""
 
 import faulthandler
 import math
+import os
 import signal
 import sys
+import threading
 import time
 
 import numpy as np
@@ -56,6 +58,14 @@ class FPSNode(Node):
     publishes a /diagnostics status every time. Nodes call ``resolve(key)`` where they next do that
     work without the problem, so a problem that comes back is logged again.
     """
+
+    def destroy_node(self):
+        """rclpy's teardown of this node, bounded by :data:`TEARDOWN_LIMIT_S` (see
+        :func:`bound_middleware_teardown`). A subclass does its own closing (e.g. the recorder's
+        file) before calling this, so that work is never cut short."""
+        if _teardown_bounded:  # only in a node process (run / fps-compose), never in a test's own process
+            bound_middleware_teardown(self.get_name())
+        super().destroy_node()
 
     def __init__(self, name, **kwargs):
         kwargs.setdefault("namespace", NAMESPACE)  # /fps/<name>: see fps_coords.nodes.NAMESPACE
@@ -237,6 +247,38 @@ SLOW_TEARDOWN_S = 3.0  # destroy_node + try_shutdown longer than this dumps the 
 STACK_DUMP_SIGNAL = signal.SIGUSR1
 
 
+TEARDOWN_LIMIT_S = 4.0  # rcl/DDS teardown longer than this: the process exits without it
+_teardown_done = threading.Event()
+_teardown_bounded = False  # set by run() and fps-compose's main: this process is a node process
+
+
+def finish_teardown():
+    """Disarm :func:`bound_middleware_teardown`: the teardown ended."""
+    _teardown_done.set()
+
+
+def bound_middleware_teardown(name, limit_s=None):
+    """Arm a watchdog over the rest of the process's ROS teardown (destroy_node, try_shutdown;
+    ``run`` disarms it when both are done). Seen twice in CI runs: a node whose work was done
+    (every message recorded) stuck for > 8 s in rclpy's ``destroy_node`` inside rcl's node fini,
+    until the launcher SIGKILLed it. Past ``limit_s`` the node says so on stderr (the stacks were
+    dumped at :data:`SLOW_TEARDOWN_S`) and exits 0 without the rest of the teardown: its outputs
+    are complete, and Ctrl-C always ends in bounded time. (If the middleware held the GIL while
+    stuck, this thread could not run; the launcher's SIGKILL would then remain the backstop.)"""
+    limit_s = TEARDOWN_LIMIT_S if limit_s is None else limit_s
+    _teardown_done.clear()
+
+    def watch():
+        if not _teardown_done.wait(limit_s):
+            try:
+                print(f"{name}: ROS middleware teardown did not finish in {limit_s:g} s (stacks above): "
+                      f"exiting without it", file=sys.stderr, flush=True)
+            finally:
+                os._exit(0)
+
+    threading.Thread(target=watch, name="teardown-watchdog", daemon=True).start()
+
+
 def enable_stack_dumps():
     """SIGUSR1 writes every thread's Python stack to stderr (a night's ``nodes.log``). The
     launcher sends it to a process that is still running before it SIGKILLs it, so a node that
@@ -250,6 +292,8 @@ def run(node_class, args=None):
     configure_ros_environment(network=wants_network(args))  # says which discovery range is in force
     rclpy.init(args=args)
     enable_stack_dumps()
+    global _teardown_bounded
+    _teardown_bounded = True
     node = None
     try:
         node = node_class()
@@ -271,4 +315,6 @@ def run(node_class, args=None):
                         raise
             rclpy.try_shutdown()
         finally:
+            finish_teardown()
+            _teardown_bounded = False
             faulthandler.cancel_dump_traceback_later()

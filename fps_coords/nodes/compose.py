@@ -23,7 +23,8 @@ from fps_msgs_py import configure_ros_environment
 from fps_msgs_py.env import wants_network
 
 from . import NODE_NAMES
-from ._ros import SLOW_TEARDOWN_S, enable_stack_dumps
+from . import _ros
+from ._ros import SLOW_TEARDOWN_S, enable_stack_dumps, finish_teardown
 
 NODE_CLASSES = dict(design="DesignNode", pointing="PointingNode", field="FieldNode", robot="RobotNode",
                     guider="GuiderNode", camera="CameraNode", markers="MarkersNode")
@@ -77,6 +78,7 @@ def main(args=None):
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     enable_stack_dumps()
+    _ros._teardown_bounded = True  # a node process: its ROS teardown is bounded (FPSNode.destroy_node)
     user = rclpy.utilities.remove_ros_args(args)[1:]
     p = argparse.ArgumentParser(prog="fps-compose", description=__doc__.splitlines()[0])
     p.add_argument("nodes", nargs="*", help=f"nodes to run (default all): {' '.join(NODE_NAMES)}")
@@ -104,6 +106,7 @@ def main(args=None):
                 n.destroy_node()
             rclpy.try_shutdown()
         finally:
+            finish_teardown()
             faulthandler.cancel_dump_traceback_later()
 
 
