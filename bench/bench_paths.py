@@ -28,41 +28,24 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from fps_coords.collision import COLLISION_DEFAULTS, CollisionModel  # noqa: E402
-from fps_coords.design import random_poses  # noqa: E402
+from fps_coords.design import default_collision_model, draw_configuration  # noqa: E402
 from fps_coords.instrument import Instrument  # noqa: E402
 from fps_coords.paths import FOLD_ALPHA, FOLD_BETA, PathStatus, plan_paths, verify_path  # noqa: E402
 
 
 def design_targets(inst, rng, *, fill=1.0, apogee_fraction=0.4, redraws=30, margin=0.1):
-    """(alpha, beta, assigned) of a seeded design, made like fps_coords.design.generate_design
-    (its _untangle step) with the unassigned robots at the planner's fold."""
-    kw = dict(COLLISION_DEFAULTS)
-    for k in ("buffer", "fiducial_buffer", "gfa_buffer"):
-        kw[k] += margin
-    kw.update(fallback_alpha=FOLD_ALPHA, fallback_beta=FOLD_BETA)
-    gen = CollisionModel(inst, **kw)
-    r = inst.robots
-    n = len(r)
-    chosen = np.sort(rng.choice(n, size=int(round(fill * n)), replace=False))
-    fiber = np.where(r.has_apogee[chosen] & (rng.uniform(size=len(chosen)) < apogee_fraction), "apogee", "boss")
-    a = np.full(n, FOLD_ALPHA)
-    b = np.full(n, FOLD_BETA)
-    asg = np.zeros(n, bool)
-    asg[chosen] = True
-    for fib in ("boss", "apogee"):
-        m = chosen[fiber == fib]
-        a[m], b[m], _ = random_poses(inst, m, fib, rng)
-    fiber_of = dict(zip(chosen.tolist(), fiber.tolist()))
-    for _ in range(redraws):
-        lost = np.flatnonzero(gen.resolve(a, b, assigned=asg).lost & asg)
-        if not len(lost):
-            break
-        for fib in ("boss", "apogee"):
-            m = np.array([i for i in lost if fiber_of[i] == fib], dtype=np.int64)
-            if len(m):
-                a[m], b[m], _ = random_poses(inst, m, fib, rng)
-    res = gen.resolve(a, b, assigned=asg)
-    return res.alpha, res.beta, asg & ~res.lost
+    """(alpha, beta, assigned) of a seeded design, drawn as fps_coords.design.generate_design
+    draws its robots and poses (:func:`fps_coords.design.draw_configuration`), with the unassigned
+    robots at the planner's fold."""
+    gen = default_collision_model(inst, margin=margin, fallback_alpha=FOLD_ALPHA, fallback_beta=FOLD_BETA)
+    chosen, _, alpha, beta = draw_configuration(inst, rng, fill=fill, apogee_fraction=apogee_fraction,
+                                                model=gen, redraws=redraws)
+    n = len(inst.robots)
+    a, b = np.full(n, FOLD_ALPHA), np.full(n, FOLD_BETA)
+    a[chosen], b[chosen] = alpha, beta
+    assigned = np.zeros(n, bool)
+    assigned[chosen] = True
+    return a, b, assigned
 
 
 def main(argv=None):

@@ -40,19 +40,21 @@ def random_poses(instrument, idx, fiber, rng, margin=0.05):
     return alpha, beta, ok
 
 
-def default_collision_model(instrument, margin=0.0):
+def default_collision_model(instrument, margin=0.0, **overrides):
     """The collision model with the library's defaults (:data:`fps_coords.collision.COLLISION_DEFAULTS`,
     also the robot node's parameter defaults): robot buffer 2 mm, fiducial 1.5 mm, GFA 2 mm on
     the camera housing's face towards the robots (51.8 / 56.5 mm).
 
     ``margin`` (mm) is added to every buffer: designs are made with a 0.1 mm margin so that they
     stay collision-free as the targets drift over the wok during an observation (tens of um an hour).
+    ``overrides``: other :class:`~fps_coords.collision.CollisionModel` keywords (e.g. the fallback pose).
     """
     from .collision import COLLISION_DEFAULTS, CollisionModel
 
     kw = dict(COLLISION_DEFAULTS)
     for k in ("buffer", "fiducial_buffer", "gfa_buffer"):
         kw[k] = kw[k] + margin
+    kw.update(overrides)
     return CollisionModel(instrument.metrology, **kw)
 
 
@@ -78,6 +80,25 @@ def _untangle(inst, chosen, fiber, alpha, beta, rng, model, redraws):
     return chosen[keep], fiber[keep], a_all[chosen[keep]], b_all[chosen[keep]]
 
 
+def draw_configuration(inst, rng, *, fill=1.0, apogee_fraction=0.4, model=None, redraws=30):
+    """The robots and poses of a random design (what :func:`generate_design` places targets on):
+    ``fill`` of the robots chosen, an APOGEE fibre on ``apogee_fraction`` of those in ApogeeBoss
+    holes, each fibre uniform over its patrol annulus, collisions under ``model`` (default:
+    :func:`default_collision_model` with a 0.1 mm margin; robots without a target at its fallback
+    pose) redrawn up to ``redraws`` times, then dropped. Returns (robot indices, fibres, alpha deg,
+    beta deg) of the robots that keep a target."""
+    n = len(inst.robots)
+    chosen = np.sort(rng.choice(n, size=int(round(fill * n)), replace=False))
+    fiber = np.where(inst.robots.has_apogee[chosen] & (rng.uniform(size=len(chosen)) < apogee_fraction),
+                     "apogee", "boss")
+    alpha = np.empty(len(chosen))
+    beta = np.empty(len(chosen))
+    for fib in ("boss", "apogee"):
+        m = fiber == fib
+        alpha[m], beta[m], _ = random_poses(inst, chosen[m], fib, rng)
+    return _untangle(inst, chosen, fiber, alpha, beta, rng, model, redraws)
+
+
 def generate_design(instrument, observation, *, seed=0, fill=1.0, apogee_fraction=0.4, guide_per_gfa=6,
                     epoch=2016.0, catalog_id_base=4_000_000_000_000_000, collisions=None, redraws=30):
     """A design for ``observation`` on ``instrument`` (an Instrument or site name).
@@ -91,15 +112,8 @@ def generate_design(instrument, observation, *, seed=0, fill=1.0, apogee_fractio
     inst = instrument if isinstance(instrument, Instrument) else Instrument(instrument)
     rng = np.random.default_rng(seed)
     r = inst.robots
-    n = len(r)
-    chosen = np.sort(rng.choice(n, size=int(round(fill * n)), replace=False))
-    fiber = np.where(r.has_apogee[chosen] & (rng.uniform(size=len(chosen)) < apogee_fraction), "apogee", "boss")
-    alpha = np.empty(len(chosen))
-    beta = np.empty(len(chosen))
-    for fib in ("boss", "apogee"):
-        m = fiber == fib
-        alpha[m], beta[m], _ = random_poses(inst, chosen[m], fib, rng)
-    chosen, fiber, alpha, beta = _untangle(inst, chosen, fiber, alpha, beta, rng, collisions, redraws)
+    chosen, fiber, alpha, beta = draw_configuration(inst, rng, fill=fill, apogee_fraction=apogee_fraction,
+                                                    model=collisions, redraws=redraws)
     pid = r.positioner_id[chosen]
     ra, dec, ok = inst.convert(alpha, beta, from_frame="positioner", to_frame="icrs", observation=observation,
                                robot=pid, fiber=fiber)
