@@ -85,3 +85,22 @@ def assert_night_exited_cleanly(res, tail_lines=40):
     tail = "\n".join(node_log_lines(res)[-tail_lines:])
     raise AssertionError(f"processes exited non-zero: {bad or 'no exit codes at all'} (all: {codes})\n"
                          f"--- last {tail_lines} lines of the node log ---\n{tail}")
+
+
+def rewrite(src, dst, edit):
+    """Copy log ``src`` to ``dst`` through ``edit(topic, msg, log_ns) -> [(msg, log_ns)]``."""
+    from rclpy.serialization import serialize_message
+
+    from fps_coords.log.reader import LogReader
+    from fps_coords.log.writer import LogWriter
+
+    r = LogReader(src)
+    w = LogWriter(dst, r.metadata)
+    for t in r.topics():
+        w.add_topic(t.name, t.type)
+    for m in r.messages():
+        for msg, lt in edit(m.topic, m.message, m.log_time_ns):
+            w.write(m.topic, serialize_message(msg), lt, m.publish_time_ns)
+    w.close()
+    r.close()
+    return dst

@@ -12,13 +12,11 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from nodes_helpers import ROOT, assert_night_exited_cleanly  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
+from nodes_helpers import ROOT, assert_night_exited_cleanly, rewrite  # noqa: E402
 
 from fps_coords.log.audit import audit  # noqa: E402
 from fps_coords.log.compare import compare_offline  # noqa: E402
 from fps_coords.log.reader import LogReader  # noqa: E402
-from fps_coords.log.writer import LogWriter  # noqa: E402
 from fps_msgs_py.stamps import stamp_to_ns  # noqa: E402
 from fps_msgs_py.topics import BORESIGHT, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS, WOK_TARGETS  # noqa: E402
 from launch_scripts.launch_suite import child_environment  # noqa: E402
@@ -33,20 +31,6 @@ def night(tmp_path_factory):
     res = run_night(SHORT, output=str(d / "night.mcap"), log=lambda line: None)
     assert_night_exited_cleanly(res)
     return res["output"]
-
-
-def rewrite(src, dst, edit):
-    """Copy log ``src`` to ``dst`` through ``edit(topic, msg, log_ns) -> [(msg, log_ns)]``."""
-    r = LogReader(src)
-    w = LogWriter(dst, r.metadata)
-    for t in r.topics():
-        w.add_topic(t.name, t.type)
-    for m in r.messages():
-        for msg, lt in edit(m.topic, m.message, m.log_time_ns):
-            w.write(m.topic, serialize_message(msg), lt, m.publish_time_ns)
-    w.close()
-    r.close()
-    return dst
 
 
 def first_change(path):

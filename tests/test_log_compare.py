@@ -8,8 +8,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from nodes_helpers import Probe  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
+from nodes_helpers import Probe, rewrite  # noqa: E402
 from test_log_record import recorder, stop, wait_count  # noqa: E402
 
 from fps_coords.design import read_design  # noqa: E402
@@ -68,17 +67,13 @@ def test_compare_reproduces_recorded_commands(night):
 
 
 def test_compare_cli_fails_on_a_tampered_log(night, tmp_path):
-    r = LogReader(night)
-    bad = str(tmp_path / "tampered.mcap")
-    w = LogWriter(bad, r.metadata)
-    for t in r.topics():
-        w.add_topic(t.name, t.type)
-    last = [m.log_time_ns for m in r.messages([ROBOT_COMMANDS.name], raw=True)][-1]
-    for m in r.messages():
-        if m.topic == ROBOT_COMMANDS.name and m.log_time_ns == last:
-            m.message.position[0] += 1e-6  # rad: 5.7e-5 deg on the first robot's alpha
-        w.write(m.topic, serialize_message(m.message), m.log_time_ns, m.publish_time_ns)
-    w.close()
+    last = [m.log_time_ns for m in LogReader(night).messages([ROBOT_COMMANDS.name], raw=True)][-1]
+
+    def edit(topic, msg, log_ns):
+        if topic == ROBOT_COMMANDS.name and log_ns == last:
+            msg.position[0] += 1e-6  # rad: 5.7e-5 deg on the first robot's alpha
+        return [(msg, log_ns)]
+    bad = rewrite(night, str(tmp_path / "tampered.mcap"), edit)
     out = subprocess.run([sys.executable, "-m", "fps_coords.log.cli", "compare", bad], env=child_environment(),
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 1, out.stdout + out.stderr
@@ -116,21 +111,16 @@ def test_compare_replays_the_last_of_two_boresights_with_one_stamp(night, tmp_pa
     boresight logged just before a field-1 one of the same stamp still compares clean."""
     from fps_msgs_py.topics import BORESIGHT
 
-    r = LogReader(night)
-    dup = str(tmp_path / "same_stamp.mcap")
-    w = LogWriter(dup, r.metadata)
-    for t in r.topics():
-        w.add_topic(t.name, t.type)
-    done = False
-    for m in r.messages():
-        if m.topic == BORESIGHT.name and not done and int(BORESIGHT.from_msg(m.message)[0]["field_id"]) == 1:
-            rows = BORESIGHT.from_msg(m.message).copy()
+    done = []
+
+    def edit(topic, msg, log_ns):
+        if topic == BORESIGHT.name and not done and int(BORESIGHT.from_msg(msg)[0]["field_id"]) == 1:
+            rows = BORESIGHT.from_msg(msg).copy()
             rows["field_id"] = 0
-            other = BORESIGHT.to_msg(rows, m.message.header.stamp)
-            w.write(m.topic, serialize_message(other), m.log_time_ns - 1, m.publish_time_ns)
-            done = True
-        w.write(m.topic, serialize_message(m.message), m.log_time_ns, m.publish_time_ns)
-    w.close()
+            done.append(True)
+            return [(BORESIGHT.to_msg(rows, msg.header.stamp), log_ns - 1), (msg, log_ns)]
+        return [(msg, log_ns)]
+    dup = rewrite(night, str(tmp_path / "same_stamp.mcap"), edit)
     assert done
     result = compare(dup, 1e-9)
     assert result.ok, result.lines()
@@ -141,16 +131,8 @@ def _without_boresights(night, path, drop):
     from fps_msgs_py.stamps import stamp_to_ns
     from fps_msgs_py.topics import BORESIGHT
 
-    r = LogReader(night)
-    w = LogWriter(path, r.metadata)
-    for t in r.topics():
-        w.add_topic(t.name, t.type)
-    for m in r.messages():
-        if m.topic == BORESIGHT.name and drop(stamp_to_ns(m.message.header.stamp)):
-            continue
-        w.write(m.topic, serialize_message(m.message), m.log_time_ns, m.publish_time_ns)
-    w.close()
-    return path
+    return rewrite(night, path, lambda topic, msg, log_ns: [] if topic == BORESIGHT.name and
+                   drop(stamp_to_ns(msg.header.stamp)) else [(msg, log_ns)])
 
 
 def test_compare_offline_judges_a_gap_but_not_the_recording_start(night, tmp_path):
@@ -161,15 +143,14 @@ def test_compare_offline_judges_a_gap_but_not_the_recording_start(night, tmp_pat
 
     base = compare_offline(night)
     cmds = sorted(stamp_to_ns(m.message.header.stamp) for m in LogReader(night).messages([ROBOT_COMMANDS.name]))
-    answered = cmds  # every command stamp, in order; the first base.early of them are not compared
-    assert len(answered) - base.early >= 5, base.lines()
-    first = answered[base.early]  # the first command the base compares
+    assert len(cmds) - base.early >= 5, base.lines()  # the first base.early of them are not compared
+    first = cmds[base.early]  # the first command the base compares
     # the recording "began" after the first compared command's boresight: all boresights up to it gone
     start = compare_offline(_without_boresights(night, str(tmp_path / "start.mcap"), lambda t: t <= first))
     assert start.ok, start.lines()
     assert start.early == base.early + 1 and start.n_commands == base.n_commands - 1, (base.lines(), start.lines())
     assert any("not compared: " in ln for ln in start.lines())
     # a boresight missing in the middle of the log: a failure naming its stamp
-    gap = answered[base.early + 3]
+    gap = cmds[base.early + 3]
     mid = compare_offline(_without_boresights(night, str(tmp_path / "gap.mcap"), lambda t: t == gap))
     assert not mid.ok and mid.missing == [gap] and mid.early == base.early, mid.lines()
