@@ -1,6 +1,7 @@
 """Shared rclpy plumbing of the fps_coords nodes: parameters with validation, problems
 reported once (log) and as /diagnostics, and the Jazzy-safe ``main``."""
 
+import contextlib
 import faulthandler
 import math
 import os
@@ -63,8 +64,7 @@ class FPSNode(Node):
         """rclpy's teardown of this node, bounded by :data:`TEARDOWN_LIMIT_S` (see
         :func:`bound_middleware_teardown`). A subclass does its own closing (e.g. the recorder's
         file) before calling this, so that work is never cut short."""
-        if _teardown_bounded:  # only in a node process (run / fps-compose), never in a test's own process
-            bound_middleware_teardown(self.get_name())
+        bound_middleware_teardown(self.get_name())  # armed only inside node_teardown()
         super().destroy_node()
 
     def __init__(self, name, **kwargs):
@@ -248,28 +248,26 @@ STACK_DUMP_SIGNAL = signal.SIGUSR1
 
 
 TEARDOWN_LIMIT_S = 4.0  # rcl/DDS teardown longer than this: the process exits without it
-_teardown_done = threading.Event()
-_teardown_bounded = False  # set by run() and fps-compose's main: this process is a node process
-
-
-def finish_teardown():
-    """Disarm :func:`bound_middleware_teardown`: the teardown ended."""
-    _teardown_done.set()
+_teardown = {"bounded": False, "armed": False, "done": threading.Event()}  # this process's teardown state
 
 
 def bound_middleware_teardown(name, limit_s=None):
-    """Arm a watchdog over the rest of the process's ROS teardown (destroy_node, try_shutdown;
-    ``run`` disarms it when both are done). Seen twice in CI runs: a node whose work was done
-    (every message recorded) stuck for > 8 s in rclpy's ``destroy_node`` inside rcl's node fini,
-    until the launcher SIGKILLed it. Past ``limit_s`` the node says so on stderr (the stacks were
-    dumped at :data:`SLOW_TEARDOWN_S`) and exits 0 without the rest of the teardown: its outputs
-    are complete, and Ctrl-C always ends in bounded time. (If the middleware held the GIL while
-    stuck, this thread could not run; the launcher's SIGKILL would then remain the backstop.)"""
+    """Arm, once per process and only inside :func:`node_teardown`, a watchdog over the rest of
+    the process's ROS teardown (destroy_node, try_shutdown). Seen twice in CI runs: a node whose
+    work was done (every message recorded) stuck for > 8 s in rclpy's ``destroy_node`` inside
+    rcl's node fini, until the launcher SIGKILLed it. Past ``limit_s`` the node says so on stderr
+    (the stacks were dumped at :data:`SLOW_TEARDOWN_S`) and exits 0 without the rest of the
+    teardown: its outputs are complete, and Ctrl-C always ends in bounded time. (If the
+    middleware held the GIL while stuck, this thread could not run; the launcher's SIGKILL would
+    then remain the backstop.)"""
+    if not _teardown["bounded"] or _teardown["armed"]:
+        return
+    _teardown["armed"] = True
     limit_s = TEARDOWN_LIMIT_S if limit_s is None else limit_s
-    _teardown_done.clear()
+    done = _teardown["done"]
 
     def watch():
-        if not _teardown_done.wait(limit_s):
+        if not done.wait(limit_s):
             try:
                 print(f"{name}: ROS middleware teardown did not finish in {limit_s:g} s (stacks above): "
                       f"exiting without it", file=sys.stderr, flush=True)
@@ -286,14 +284,30 @@ def enable_stack_dumps():
     faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
 
 
+@contextlib.contextmanager
+def node_teardown():
+    """The teardown of a node process (``run``, fps-compose): every thread's stack is dumped if it
+    takes longer than :data:`SLOW_TEARDOWN_S` (it is ~0.1 s when all is well), and the ROS
+    middleware part of it (:meth:`FPSNode.destroy_node` onwards) is bounded by
+    :func:`bound_middleware_teardown`. Outside this block (a test's own process, a node made in
+    a script) nothing is armed."""
+    _teardown.update(bounded=True, armed=False)
+    _teardown["done"].clear()
+    faulthandler.dump_traceback_later(SLOW_TEARDOWN_S, exit=False)
+    try:
+        yield
+    finally:
+        _teardown["done"].set()
+        _teardown["bounded"] = False
+        faulthandler.cancel_dump_traceback_later()
+
+
 def run(node_class, args=None):
     """The Jazzy-safe main: init, spin, quiet on Ctrl-C / SIGTERM / shutdown races, always clean up."""
     args = sys.argv if args is None else args
     configure_ros_environment(network=wants_network(args))  # says which discovery range is in force
     rclpy.init(args=args)
     enable_stack_dumps()
-    global _teardown_bounded
-    _teardown_bounded = True
     node = None
     try:
         node = node_class()
@@ -304,9 +318,7 @@ def run(node_class, args=None):
         if rclpy.ok():
             raise
     finally:
-        # The same for a teardown slower than SLOW_TEARDOWN_S (it is ~0.1 s when all is well).
-        faulthandler.dump_traceback_later(SLOW_TEARDOWN_S, exit=False)
-        try:
+        with node_teardown():
             if node is not None:
                 try:
                     node.destroy_node()
@@ -314,7 +326,3 @@ def run(node_class, args=None):
                     if rclpy.ok():
                         raise
             rclpy.try_shutdown()
-        finally:
-            finish_teardown()
-            _teardown_bounded = False
-            faulthandler.cancel_dump_traceback_later()

@@ -6,7 +6,6 @@ then ``--params-json '{"<node>": {"<name>": value}}'``; ``--ros-args -p`` rules 
 """
 
 import argparse
-import faulthandler
 import importlib
 import json
 import os
@@ -23,8 +22,7 @@ from fps_msgs_py import configure_ros_environment
 from fps_msgs_py.env import wants_network
 
 from . import NODE_NAMES
-from . import _ros
-from ._ros import SLOW_TEARDOWN_S, enable_stack_dumps, finish_teardown
+from ._ros import enable_stack_dumps, node_teardown
 
 NODE_CLASSES = dict(design="DesignNode", pointing="PointingNode", field="FieldNode", robot="RobotNode",
                     guider="GuiderNode", camera="CameraNode", markers="MarkersNode")
@@ -78,7 +76,6 @@ def main(args=None):
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     enable_stack_dumps()
-    _ros._teardown_bounded = True  # a node process: its ROS teardown is bounded (FPSNode.destroy_node)
     user = rclpy.utilities.remove_ros_args(args)[1:]
     p = argparse.ArgumentParser(prog="fps-compose", description=__doc__.splitlines()[0])
     p.add_argument("nodes", nargs="*", help=f"nodes to run (default all): {' '.join(NODE_NAMES)}")
@@ -99,15 +96,11 @@ def main(args=None):
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     finally:
-        faulthandler.dump_traceback_later(SLOW_TEARDOWN_S, exit=False)  # a slow teardown says where
-        try:
+        with node_teardown():  # a slow teardown says where; the middleware part is bounded
             executor.shutdown()
             for n in nodes:
                 n.destroy_node()
             rclpy.try_shutdown()
-        finally:
-            finish_teardown()
-            faulthandler.cancel_dump_traceback_later()
 
 
 if __name__ == "__main__":
