@@ -310,6 +310,9 @@ class Probe(_ros.FPSNode):
         print("teardown probe up", flush=True)
 def stuck(self):  # stands in for rcl's node fini never returning
     print("in rclpy teardown", flush=True)
+    if HOLD_GIL:  # as rclpy's C++ teardown does: no Python thread can run meanwhile
+        import ctypes
+        ctypes.PyDLL(None).sleep(60)
     while True:
         time.sleep(0.1)
 rclpy.node.Node.destroy_node = stuck
@@ -317,17 +320,20 @@ _ros.run(Probe, sys.argv)
 '''
 
 
-def test_a_middleware_teardown_that_hangs_is_bounded_and_said(tmp_path):
+@pytest.mark.parametrize("hold_gil", [False, True], ids=["gil-free", "gil-held"])
+def test_a_middleware_teardown_that_hangs_is_bounded_and_said(tmp_path, hold_gil):
     """FPSNode's own closing runs in full; the rclpy/DDS teardown after it is cut at
     TEARDOWN_LIMIT_S with a line naming the node, the process exits 0 before the launcher's
-    SIGTERM, and the slow-teardown stack dump shows where it was."""
+    SIGTERM, and the slow-teardown stack dump shows where it was; also when the stuck teardown
+    holds the GIL (the CI case: a Python watchdog thread never woke)."""
     from launch_scripts.launch_suite import Suite
 
     from fps_coords.nodes._ros import TEARDOWN_LIMIT_S
 
     path = tmp_path / "nodes.log"
     with open(path, "w", encoding="utf-8") as log:
-        suite = Suite({"probe": [sys.executable, "-c", _MIDDLEWARE_STUCK_NODE]}, stdout=log, stderr=log)
+        node = f"HOLD_GIL = {hold_gil}\n" + _MIDDLEWARE_STUCK_NODE
+        suite = Suite({"probe": [sys.executable, "-c", node]}, stdout=log, stderr=log)
         deadline = time.monotonic() + 30.0
         while "teardown probe up" not in path.read_text() and time.monotonic() < deadline:
             assert suite.processes["probe"].poll() is None, path.read_text()

@@ -248,29 +248,105 @@ STACK_DUMP_SIGNAL = signal.SIGUSR1
 
 
 TEARDOWN_LIMIT_S = 4.0  # rcl/DDS teardown longer than this: the process exits without it
-_teardown = {"bounded": False, "armed": False, "done": threading.Event()}  # this process's teardown state
+_teardown = {"bounded": False, "armed": False, "done": threading.Event(), "timers": []}
+
+
+class _LibcExitTimer:
+    """A deadline that ends the process with ``_exit(0)`` from a thread glibc starts itself
+    (``timer_create`` with ``SIGEV_THREAD``), after writing ``message`` to stderr (``perror``,
+    so the line ends ``: Success``). No Python runs in that thread: it fires even while the main
+    thread holds the GIL inside a C extension, which a Python watchdog thread cannot (seen in CI:
+    the camera node stuck in rclpy's ``destroy_node`` with the GIL held, its Python watchdog
+    never woke, the launcher SIGKILLed it at 8 s). ``available()`` is False where libc has no
+    ``timer_create`` (not glibc >= 2.34 / Linux): the caller then uses a Python thread."""
+
+    CLOCK_MONOTONIC = 1
+    SIGEV_THREAD = 2
+
+    def __init__(self):
+        import ctypes
+        import ctypes.util
+
+        self._c = ctypes
+        try:
+            self._libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+            self._libc.timer_create
+            self._libc.timer_settime
+        except (OSError, AttributeError):
+            self._libc = None
+        self._keep = []  # C strings the timer threads read: alive as long as the timers
+        self._timers = []
+
+    def available(self):
+        return self._libc is not None
+
+    def _timer(self, after_s, function, value):
+        c = self._c
+
+        class SigEvent(c.Structure):  # struct sigevent, Linux 64-bit layout (64 bytes)
+            _fields_ = [("value", c.c_void_p), ("signo", c.c_int), ("notify", c.c_int),
+                        ("function", c.c_void_p), ("attributes", c.c_void_p), ("pad", c.c_int * 8)]
+
+        class TimeSpec(c.Structure):
+            _fields_ = [("sec", c.c_long), ("nsec", c.c_long)]
+
+        class ITimerSpec(c.Structure):
+            _fields_ = [("interval", TimeSpec), ("value", TimeSpec)]
+
+        ev = SigEvent(value=value, notify=self.SIGEV_THREAD, function=c.cast(function, c.c_void_p).value)
+        tid = c.c_void_p()
+        if self._libc.timer_create(self.CLOCK_MONOTONIC, c.byref(ev), c.byref(tid)) != 0:
+            raise OSError(c.get_errno(), "timer_create failed")
+        self._timers.append(tid)
+        sec = int(after_s)
+        spec = ITimerSpec(value=TimeSpec(sec, int(round((after_s - sec) * 1e9))))
+        if self._libc.timer_settime(tid, 0, c.byref(spec), None) != 0:
+            raise OSError(c.get_errno(), "timer_settime failed")
+
+    def arm(self, after_s, message):
+        """``message`` on stderr at ``after_s`` s, ``_exit(0)`` 0.1 s later."""
+        text = self._c.create_string_buffer(message.encode("utf-8", "replace"))
+        self._keep.append(text)
+        self._timer(after_s, self._libc.perror, self._c.addressof(text))
+        self._timer(after_s + 0.1, self._libc._exit, None)
+
+    def cancel(self):
+        for tid in self._timers:
+            self._libc.timer_delete(tid)
+        self._timers.clear()
 
 
 def bound_middleware_teardown(name, limit_s=None):
-    """Arm, once per process and only inside :func:`node_teardown`, a watchdog over the rest of
-    the process's ROS teardown (destroy_node, try_shutdown). Seen twice in CI runs: a node whose
-    work was done (every message recorded) stuck for > 8 s in rclpy's ``destroy_node`` inside
-    rcl's node fini, until the launcher SIGKILLed it. Past ``limit_s`` the node says so on stderr
-    (the stacks were dumped at :data:`SLOW_TEARDOWN_S`) and exits 0 without the rest of the
-    teardown: its outputs are complete, and Ctrl-C always ends in bounded time. (If the
-    middleware held the GIL while stuck, this thread could not run; the launcher's SIGKILL would
-    then remain the backstop.)"""
+    """Arm, once per process and only inside :func:`node_teardown`, a deadline over the rest of
+    the process's ROS teardown (destroy_node, try_shutdown). Seen in CI runs: a node whose work
+    was done (every message recorded) stuck for > 8 s in rclpy's ``destroy_node`` inside rcl's
+    node fini, holding the GIL, until the launcher SIGKILLed it. Past ``limit_s`` the node says
+    so on stderr (the stacks were dumped at :data:`SLOW_TEARDOWN_S`) and exits 0 without the
+    rest of the teardown: its outputs are complete, and Ctrl-C always ends in bounded time. The
+    deadline is a libc timer (:class:`_LibcExitTimer`), which needs no GIL; a Python thread only
+    where libc has none."""
     if not _teardown["bounded"] or _teardown["armed"]:
         return
     _teardown["armed"] = True
     limit_s = TEARDOWN_LIMIT_S if limit_s is None else limit_s
+    message = (f"{name}: ROS middleware teardown did not finish in {limit_s:g} s (stacks above): "
+               f"exiting without it")
+    sys.stdout.flush()
+    sys.stderr.flush()
+    timer = _LibcExitTimer()
+    if timer.available():
+        try:
+            timer.arm(limit_s, message)
+            _teardown["timers"].append(timer)
+            return
+        except OSError:
+            timer.cancel()
     done = _teardown["done"]
 
     def watch():
         if not done.wait(limit_s):
             try:
-                print(f"{name}: ROS middleware teardown did not finish in {limit_s:g} s (stacks above): "
-                      f"exiting without it", file=sys.stderr, flush=True)
+                print(message, file=sys.stderr, flush=True)
             finally:
                 os._exit(0)
 
@@ -298,6 +374,8 @@ def node_teardown():
         yield
     finally:
         _teardown["done"].set()
+        while _teardown["timers"]:
+            _teardown["timers"].pop().cancel()
         _teardown["bounded"] = False
         faulthandler.cancel_dump_traceback_later()
 
