@@ -21,6 +21,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
 
   <!-- Python libraries: rosdistro keys where they exist... -->
   <exec_depend>python3-numpy</exec_depend>

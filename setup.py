@@ -83,6 +83,7 @@ setup(
             "fps-plot = fps_coords.plot.cli:main",
             "fps-report = fps_coords.plot.cli:report_main",
             "fps-markers-node = fps_coords.nodes.markers:main",
+            "fps-positioners-node = fps_coords.nodes.positioners:main",
         ],
     },
 )

@@ -708,7 +708,9 @@ def _broken_mask(broken, robots):
     return out
 
 
-def _element_name(model, e):
+def element_name(model, e):
+    """'robot <id>', 'fiducial <id>' or 'GFA <id>' of element row ``e`` of ``model`` (robots
+    first, then fiducials, then GFAs, as :attr:`PathCheck.colliding_pairs`)."""
     n = model.n_robots
     nf = len(model.fiducial_xy)
     if e < 0:
@@ -859,7 +861,7 @@ def plan_paths(model, target_alpha, target_beta, *, start_alpha=None, start_beta
     if start_clean:
         r0 = next(iter(start_clean))
         raise InputError(f"start configuration collides: robot {int(robots.positioner_id[r0])} with "
-                         f"{_element_name(model, start_clean[r0])}")
+                         f"{element_name(model, start_clean[r0])}")
     need_fold_leg = bool((~is_broken & ((np.abs(sa - fa) > _TOL) | (np.abs(sb - fb) > _TOL))).any())
     frozen = is_broken.copy()  # never moved at all
     dropped = np.zeros(n, bool)
@@ -901,7 +903,7 @@ def plan_paths(model, target_alpha, target_beta, *, start_alpha=None, start_beta
             cant = ~frozen & ~s1.reached
             for r in np.flatnonzero(cant):
                 status[r] = PathStatus.STUCK
-                reason[r] = f"could not fold from its start pose: blocked by {_element_name(model, s1.blocker[r])}"
+                reason[r] = f"could not fold from its start pose: blocked by {element_name(model, s1.blocker[r])}"
             fixed |= cant
             mid_a, mid_b = s1.alpha[-1], s1.beta[-1]
         else:
@@ -918,7 +920,7 @@ def plan_paths(model, target_alpha, target_beta, *, start_alpha=None, start_beta
                 break
             for r, e in hits.items():
                 status[r] = PathStatus.LEFT_FOLDED
-                reason[r] = f"target collides with {_element_name(model, e)}" + drop(r, ga_, gb_)
+                reason[r] = f"target collides with {element_name(model, e)}" + drop(r, ga_, gb_)
                 active[r] = parked[r]
         order = np.lexsort((rank, ~boost))
         rank_eff = np.empty(n, np.int64)
@@ -942,7 +944,7 @@ def plan_paths(model, target_alpha, target_beta, *, start_alpha=None, start_beta
                 int(r): int(s2.blocker[r]) for r in np.flatnonzero(s2.gave_up)}
             for r, e in drops.items():
                 status[r] = PathStatus.DEADLOCKED
-                reason[r] = (f"deadlocked: blocked by {_element_name(model, e)} after {int(s2.nudged[r])} "
+                reason[r] = (f"deadlocked: blocked by {element_name(model, e)} after {int(s2.nudged[r])} "
                              f"nudges" + drop(r, ga_, gb_))
             continue
         # time parameterisation and the executed-path check
@@ -970,10 +972,10 @@ def plan_paths(model, target_alpha, target_beta, *, start_alpha=None, start_beta
                 frozen[r] = True
                 status[r] = PathStatus.STUCK
                 reason[r] = ("kept at its start pose: its folding path would collide with "
-                             f"{_element_name(model, other)}")
+                             f"{element_name(model, other)}")
             else:
                 status[r] = PathStatus.LEFT_FOLDED
-                reason[r] = f"executed path would collide with {_element_name(model, other)}" + drop(r, pa[-1], pb[-1])
+                reason[r] = f"executed path would collide with {element_name(model, other)}" + drop(r, pa[-1], pb[-1])
     if plan is None:
         # no verified move: nobody moves (the start is clean)
         moving = ~is_broken & (status == PathStatus.REACHED) & asg

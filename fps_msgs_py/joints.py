@@ -141,3 +141,89 @@ def joint_state_to_angles(msg):
     rank[order_a] = np.arange(order_a.size)
     beta_positions = positions[is_beta][order_b][rank]
     return alpha_ids.astype(np.int32), np.degrees(positions[is_alpha]), np.degrees(beta_positions)
+
+
+# --------------------------------------------------------------------------- trajectories
+def _duration(seconds):
+    from builtin_interfaces.msg import Duration
+
+    ns = int(round(float(seconds) * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def path_to_joint_trajectory(positioner_ids, time_s, alpha, beta, stamp):
+    """``trajectory_msgs/JointTrajectory`` of a move of every robot (``/fps/robot/trajectory``).
+
+    Parameters
+    ----------
+    positioner_ids : array_like of int, shape (N,)
+    time_s : array_like of float, shape (T,)
+        Waypoint times, **seconds** from the start of the move, increasing from 0.
+    alpha, beta : array_like of float, shape (T, N)
+        Arm angles in **degrees** at each waypoint; the executed motion is their linear
+        interpolation (``velocities`` are left empty).
+    stamp : builtin_interfaces.msg.Time, rclpy.time.Time or int
+        Start of the move (as JointTrajectory defines ``header.stamp``), which is also its
+        lineage: the stamp of the configuration it moves to (or folds from).
+
+    Returns
+    -------
+    trajectory_msgs.msg.JointTrajectory
+        Joints ``"<id>_alpha"``, ``"<id>_beta"`` (radians), one point per waypoint with its
+        ``time_from_start``.
+    """
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    names = joint_names(positioner_ids)
+    n = len(names) // 2
+    t = np.asarray(time_s, dtype=np.float64)
+    a = np.asarray(alpha, dtype=np.float64)
+    b = np.asarray(beta, dtype=np.float64)
+    if t.ndim != 1 or not t.size:
+        raise MessageError(f"time_s must be a non-empty 1-D array, got shape {t.shape}")
+    if a.shape != (t.size, n) or b.shape != (t.size, n):
+        raise MessageError(f"alpha {a.shape} and beta {b.shape} must both have shape ({t.size}, {n})")
+    if not np.isfinite(t).all() or t[0] != 0.0 or (np.diff(t) <= 0).any():
+        raise MessageError("time_s must start at 0 and increase strictly")
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        raise MessageError("trajectory angles must be finite")
+    pos = np.empty((t.size, 2 * n), dtype=np.float64)
+    pos[:, 0::2] = np.radians(a)
+    pos[:, 1::2] = np.radians(b)
+    msg = JointTrajectory(header=make_header(stamp, ""), joint_names=names)
+    points = []
+    for k in range(t.size):
+        p = JointTrajectoryPoint(time_from_start=_duration(t[k]))
+        p.positions = array.array("d", pos[k].tobytes())
+        points.append(p)
+    msg.points = points
+    return msg
+
+
+def joint_trajectory_to_path(msg):
+    """``(positioner_ids (N,) int32, time_s (T,), alpha (T, N) deg, beta (T, N) deg)`` of a
+    ``trajectory_msgs/JointTrajectory`` written by :func:`path_to_joint_trajectory` (joints in any
+    order). Raises MessageError for names not of that form, a robot without both joints, points
+    without every position, or times that do not increase."""
+    names = np.array(msg.joint_names, dtype=str)
+    if not len(msg.points):
+        raise MessageError("trajectory has no points")
+    t = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points])
+    if (np.diff(t) <= 0).any():
+        raise MessageError("trajectory point times do not increase")
+    rows = []
+    for k, p in enumerate(msg.points):
+        q = np.frombuffer(p.positions, dtype=np.float64) if len(p.positions) else np.empty(0)
+        if q.shape != names.shape:
+            raise MessageError(f"trajectory point {k} has {q.size} positions for {names.size} joints")
+        rows.append(q)
+    pos = np.vstack(rows)
+    from sensor_msgs.msg import JointState
+
+    # names and pairing checked once, by the JointState reader (same rules)
+    probe = JointState(name=list(msg.joint_names))
+    probe.position = array.array("d", np.arange(names.size, dtype=np.float64).tobytes())
+    ids, ia, ib = joint_state_to_angles(probe)
+    ia = np.rint(np.radians(ia)).astype(np.int64)  # column index of each alpha joint
+    ib = np.rint(np.radians(ib)).astype(np.int64)
+    return ids, t, np.degrees(pos[:, ia]), np.degrees(pos[:, ib])

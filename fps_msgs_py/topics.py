@@ -43,6 +43,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, PointCloud2
+from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from .errors import MessageError
@@ -85,6 +86,17 @@ STREAM_OFFERED = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+#: For the actual joint states (:data:`JOINT_STATES`): reliable, volatile, keep last 1000. In a
+#: lockstep night the clock jumps over a whole move and the FPS publishes its 10 Hz states of
+#: that span at once (300 for a 30 s move); a shorter history would overwrite states that a
+#: reader (the recorder) has not acknowledged yet.
+MOTION = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 #: Reader queue of :attr:`Topic.queued_qos` (messages a busy node may fall behind by, per topic).
 READER_QUEUE_DEPTH = 10
 
@@ -125,6 +137,7 @@ JULIAN_YEAR = "yr"  # Julian epoch, e.g. 2015.5
 JD_UTC = "d"  # Julian Date, UTC (POSIX days, see fps_msgs_py.stamps)
 MAG = "mag"
 ADU = "adu"
+SECONDS = "s"
 ONE = "1"  # dimensionless ratio
 NONE = ""  # ids, codes, counts and flags
 
@@ -393,6 +406,39 @@ SIM_TRUTH_SCHEMA = RecordSchema(
     single_row=True,
 )
 
+ROBOT_MOVES_SCHEMA = RecordSchema(
+    columns=(
+        _FIELD_ID,
+        Column("positioner_id", "i4", NONE, "positioner (robot) id"),
+        Column("status", "u1", NONE, "fps_coords.paths.PathStatus: 0 reached, 1 folded (unassigned), "
+               "2 deadlocked (left folded), 3 left folded (other reason), 4 stuck / broken"),
+        Column("unfold", "u1", NONE, "1: the move to the configuration; 0: the fold after it"),
+        Column("target_alpha", "f8", DEG, "requested end alpha of the move"),
+        Column("target_beta", "f8", DEG, "requested end beta of the move"),
+        Column("duration", "f8", SECONDS, "duration of the whole move (same on every row)"),
+        Column("min_clearance", "f8", MM, "closest approach (distance minus buffers) along the executed move, "
+               "whole wok (same on every row)"),
+        Column("plan_time", "f8", SECONDS, "wall time the planner took (same on every row)"),
+        _DESIGN_ID,
+        Column("config_stamp_ns", "i8", NONE, "lineage: stamp (Unix ns) of the robot status / wok table of "
+               "the configuration moved to or folded from"),
+    ),
+    doc="One robot of a planned move: what the move does with it (the trajectory carries the angles).",
+)
+
+SIM_FIBRES_SCHEMA = RecordSchema(
+    columns=(
+        Column("positioner_id", "i4", NONE, "positioner (robot) id"),
+        Column("alpha", "f8", DEG, "true alpha the robot reached (blind-move error included)"),
+        Column("beta", "f8", DEG, "true beta the robot reached"),
+        Column("x_wok", "f8", MM, "true wok x of its science (BOSS) fibre"),
+        Column("y_wok", "f8", MM, "true wok y of its science (BOSS) fibre"),
+        Column("moving", "u1", NONE, "1 while a trajectory is being executed"),
+        Column("move_stamp_ns", "i8", NONE, "lineage: header stamp (Unix ns) of the last trajectory executed; 0 = none"),
+    ),
+    doc="Simulated FPS only: the truth of where each robot and fibre is.",
+)
+
 # --------------------------------------------------------------------------- topics
 
 DESIGN_FIELD = RecordTopic(
@@ -509,6 +555,46 @@ SIM_TRUTH = RecordTopic(
     doc="Simulated nights only: the truth the simulated cameras see, one row per clock step. Stamp: sim time.",
 )
 
+ROBOT_TRAJECTORY = Topic(
+    name="/fps/robot/trajectory",
+    msg_type=JointTrajectory,
+    qos=LATCHED,
+    frame_id="",
+    doc=(
+        "The collision-checked move of every robot (fps_msgs_py.joints.path_to_joint_trajectory: joints "
+        "'<positioner_id>_alpha'/'_beta', radians, linear between points). Stamp: the start of the move, which "
+        "is the configuration's stamp (the robot status it moves to, or the one it folds from)."
+    ),
+)
+ROBOT_MOVES = RecordTopic(
+    name="/fps/robot/moves",
+    msg_type=PointCloud2,
+    qos=LATCHED,
+    frame_id=FRAME_WOK,
+    schema=ROBOT_MOVES_SCHEMA,
+    doc="Per-robot result of each planned move (reached, deadlocked, folded, stuck). Stamp: the trajectory's.",
+)
+JOINT_STATES = Topic(
+    name="/fps/robot/joint_states",
+    msg_type=JointState,
+    qos=MOTION,
+    frame_id="",
+    doc=(
+        "The robots' actual arm angles (joints as /fps/robot/commands, radians), from the FPS (here the "
+        "simulated one): every 0.1 s of sim time while a trajectory runs, else once per clock step (at most "
+        "10 Hz). Stamp: the time the angles are for."
+    ),
+)
+SIM_FIBRES = RecordTopic(
+    name="/fps/sim/fibres",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_WOK,
+    schema=SIM_FIBRES_SCHEMA,
+    doc="Simulated FPS only: true angles and fibre positions at the start (moving 1) and end of every move, and "
+        "once at start-up. Stamp: sim time (the move's start or end).",
+)
+
 #: Every topic of the contract, by name.
 TOPICS = {
     t.name: t
@@ -527,6 +613,10 @@ TOPICS = {
         CLOCK_TOPIC,
         MARKERS,
         SIM_TRUTH,
+        ROBOT_TRAJECTORY,
+        ROBOT_MOVES,
+        JOINT_STATES,
+        SIM_FIBRES,
     )
 }
 #: The PointCloud2 record topics, by name.

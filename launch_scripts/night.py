@@ -57,10 +57,19 @@ def suite_parameters(plan, slots, rate_hz=None, lockstep=True):
                   "design_id": first_design_id(first.design_file),
                   "ra": first.field.ra, "dec": first.field.dec, "position_angle": first.field.position_angle},
         field={**common, "site": site, "scale_wait_s": LOCKSTEP_SCALE_WAIT_S if lockstep else 0.0},
-        robot={**common, "site": site},
+        robot={**common, "site": site, "trajectories": bool(plan.robots.moves),
+               "broken_ids": [int(b) for b in plan.robots.broken] or [0]},
         guider={**common, "site": site},
         camera={**common, "site": site, **plan.truth.camera_parameters()},
+        positioners={**common, "site": site, "seed": int(plan.robots.seed),
+                     "blind_error_um": float(plan.robots.blind_error_um),
+                     "broken_ids": [int(b) for b in plan.robots.broken] or [0]},
     )
+
+
+def sim_nodes(plan):
+    """The simulation's nodes: SIM_NODES, and the simulated positioners when the plan moves robots."""
+    return SIM_NODES + (("positioners",) if plan.robots.moves else ())
 
 
 def recorder_command(path, metadata, site, plan_path, python=None):
@@ -147,7 +156,9 @@ def run_night(plan_path, *, speed=None, compose=False, output=None, rate_hz=None
     try:
         if recorder is not None:
             wait_recorder_ready(driver)
-        suite = launch(SIM_NODES, params, compose=compose, stdout=node_output, stderr=node_output)
+        nodes = sim_nodes(plan)
+        params = {k: v for k, v in params.items() if k in nodes}
+        suite = launch(nodes, params, compose=compose, stdout=node_output, stderr=node_output)
         driver.run(progress)
     except NightInterrupted:
         interrupted = True

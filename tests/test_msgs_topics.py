@@ -47,8 +47,11 @@ EXPECTED = {
         "wok",
     ),
     "/fps/sim/truth": ("scale rotation offset_x offset_y temperature", "STREAM", "wok"),
+    "/fps/robot/moves": ("field_id positioner_id status unfold target_alpha target_beta duration min_clearance "
+                         "plan_time design_id config_stamp_ns", "LATCHED", "wok"),
+    "/fps/sim/fibres": ("positioner_id alpha beta x_wok y_wok moving move_stamp_ns", "STREAM", "wok"),
 }
-KNOWN_UNITS = {"deg", "mm", "pix", "mas", "mas/yr", "yr", "d", "mag", "adu", "1", "C", ""}
+KNOWN_UNITS = {"deg", "mm", "pix", "mas", "mas/yr", "yr", "d", "s", "mag", "adu", "1", "C", ""}
 
 
 def sample(topic, n, seed=0):
@@ -67,7 +70,8 @@ def sample(topic, n, seed=0):
 class TestContract:
     def test_topics_are_the_expected_ones(self):
         assert set(T.RECORD_TOPICS) == set(EXPECTED)
-        assert set(T.TOPICS) == set(EXPECTED) | {"/fps/robot/commands", "/diagnostics", "/clock", "/fps/markers"}
+        assert set(T.TOPICS) == set(EXPECTED) | {"/fps/robot/commands", "/diagnostics", "/clock", "/fps/markers",
+                                                 "/fps/robot/trajectory", "/fps/robot/joint_states"}
 
     @pytest.mark.parametrize("name", sorted(EXPECTED))
     def test_record_topic_columns_qos_and_frame(self, name):

@@ -51,14 +51,16 @@ def test_short_night_completes_and_is_recorded(runs):
         with LogReader(res["output"]) as r:
             counts = {t.name: t.count for t in r.topics()}
         # one command per update, nothing lost (contract v2: the scale is latched with history, so no
-        # row is overwritten before the recorder has it): the start-up scale row + one per exposure
-        assert counts["/fps/robot/commands"] == counts["/fps/field/wok_targets"] == counts["/fps/boresight"] == 242, (
+        # row is overwritten before the recorder has it): the start-up scale row + one per exposure.
+        # 2 x 120 window updates, the warm-up and the slew update, and one update at each of the 4
+        # robot moves' ends (the clock jumps over a 31-35 s move and crosses boresight ticks).
+        assert counts["/fps/robot/commands"] == counts["/fps/field/wok_targets"] == counts["/fps/boresight"] == 246, (
             counts, node_log_lines(res, "recorder:"))
-        assert counts["/fps/guider/scale"] == 243
+        assert counts["/fps/guider/scale"] == 247
         res_audit = audit(res["output"])
         assert res_audit.ok and res_audit.field_changes == 1, res_audit.lines()
         cmp = compare_offline(res["output"])
-        assert cmp.ok and cmp.max_deg == 0.0 and cmp.n_commands == 242, cmp.lines()
+        assert cmp.ok and cmp.max_deg == 0.0 and cmp.n_commands == 246, cmp.lines()
 
 
 def test_guider_converges_and_tracks_the_drift_from_the_log(runs):
@@ -84,13 +86,94 @@ def test_rerun_commands_the_same_angles(runs):
                 f"recorder: {node_log_lines(runs[k], 'recorder:')}; driver: {runs[k]['driver_lines'][-3:]}")
 
     a = runs[0]["logged"].commands
-    assert len(a) == 242, why(0)
+    assert len(a) == 246, why(0)
     for k, other in enumerate(runs[1:], 1):
         b = other["logged"].commands
         assert sorted(a) == sorted(b), why(k)
         for t in a:
             assert np.array_equal(a[t][0], b[t][0])
             assert np.array_equal(a[t][1], b[t][1]) and np.array_equal(a[t][2], b[t][2]), t
+
+
+def _moves_of(path):
+    """(trajectories, moves records, joint states, fibres) of a log, by stamp."""
+    from fps_msgs_py.joints import joint_state_to_angles, joint_trajectory_to_path
+    from fps_msgs_py.stamps import stamp_to_ns
+    from fps_msgs_py.topics import JOINT_STATES, ROBOT_MOVES, ROBOT_STATUS, ROBOT_TRAJECTORY, SIM_FIBRES
+
+    out = dict(traj={}, moves={}, joints=[], fibres={}, status={})
+    with LogReader(path) as r:
+        for topic, _, _, msg in r.messages(topics=[ROBOT_TRAJECTORY.name, ROBOT_MOVES.name, JOINT_STATES.name,
+                                                   SIM_FIBRES.name, ROBOT_STATUS.name]):
+            t = stamp_to_ns(msg.header.stamp)
+            if topic == ROBOT_TRAJECTORY.name:
+                out["traj"][t] = (joint_trajectory_to_path(msg), list(msg.joint_names[:4]))
+            elif topic == ROBOT_MOVES.name:
+                out["moves"][t] = ROBOT_MOVES.from_msg(msg)
+            elif topic == JOINT_STATES.name:
+                out["joints"].append((t, *joint_state_to_angles(msg)))
+            elif topic == SIM_FIBRES.name:
+                out["fibres"][t] = SIM_FIBRES.from_msg(msg)
+            else:
+                out["status"][t] = ROBOT_STATUS.from_msg(msg)
+    return out
+
+
+def test_every_field_moves_from_the_fold_and_folds_executed_and_recorded(runs):
+    """Issue 13 on topics: per field the robot node publishes the unfold (stamped with the robot
+    status it moves to) and the fold; the positioners execute both (10 Hz states, the blind-move
+    error at the end); the summary's move figures are the recorded ones; reruns are identical."""
+    from fps_coords.instrument import Instrument
+    from fps_coords.paths import FOLD_ALPHA, FOLD_BETA
+
+    inst = Instrument("APO")
+    logs = [_moves_of(res["output"]) for res in runs]
+    got = logs[0]
+    assert len(got["traj"]) == 4 and sorted(got["traj"]) == sorted(got["moves"])
+    kinds = [bool(got["moves"][t]["unfold"][0]) for t in sorted(got["moves"])]
+    assert kinds == [True, False, True, False]
+    s = runs[0]["summary"]
+    for k, t in enumerate(sorted(got["traj"])):
+        (ids, ts, a, b), names = got["traj"][t]
+        rows = got["moves"][t]
+        assert names == [f"{ids[0]}_alpha", f"{ids[0]}_beta", f"{ids[1]}_alpha", f"{ids[1]}_beta"]
+        assert ts[-1] == pytest.approx(rows["duration"][0], abs=1e-9)
+        end = t + int(round(ts[-1] * 1e9))
+        assert t in got["fibres"] and end in got["fibres"], "the positioners took the move and reported its end"
+        if kinds[k]:  # unfold: lineage = the robot status it moves to; starts folded
+            assert t in got["status"] and int(rows["config_stamp_ns"][0]) == t
+            st = got["status"][t]
+            go = (st["flags"] == 0) & (rows["status"] == 0)
+            # (radians in the message: equal to 1e-9 deg)
+            assert np.allclose(a[-1][go], st["alpha"][go], rtol=0, atol=1e-9)
+            assert np.allclose(b[-1][go], st["beta"][go], rtol=0, atol=1e-9)
+            assert np.allclose(a[0], FOLD_ALPHA, rtol=0, atol=1e-9) and np.allclose(b[0], FOLD_BETA, rtol=0, atol=1e-9)
+            f = s["fields"][k // 2]
+            assert f["move_unfold_s"] == rows["duration"][0] and f["move_reached"] == int((rows["status"] == 0).sum())
+            assert f["move_clearance_mm"] > 0 and f["move_arrived_ns"] == end
+            # the true fibres at the end: the commanded end pose plus the blind-move error (~50 um RMS)
+            fb = got["fibres"][end]
+            x0, y0, _ = inst.convert(a[-1], b[-1], from_frame="positioner", to_frame="wok", robot=ids)
+            moved = (np.abs(a[-1] - a[0]) + np.abs(b[-1] - b[0])) > 0
+            err = np.hypot(fb["x_wok"] - x0, fb["y_wok"] - y0)[moved] * 1e3
+            assert 40.0 < np.sqrt(np.mean(err ** 2)) < 60.0
+        else:  # the fold ends folded, the blind-move error included
+            assert np.allclose(a[-1], FOLD_ALPHA, rtol=0, atol=1e-9) and np.allclose(b[-1], FOLD_BETA, rtol=0, atol=1e-9)
+            assert s["fields"][k // 2]["move_fold_s"] == rows["duration"][0]
+        # joint states every 0.1 s of sim time through the move, in order, ending at its end
+        js = [j for j in got["joints"] if t <= j[0] <= end]
+        stamps = np.array([j[0] for j in js])
+        assert np.all(np.diff(stamps) > 0) and stamps[-1] == end
+        assert np.all(np.diff(stamps[:-1]) == 100_000_000) and len(stamps) >= int(ts[-1] * 10)
+    lines = "\n".join(runs[0]["lines"])
+    assert "   moves     id unfold s  fold s" in lines, lines
+    for other in logs[1:]:  # processes twice and composed: the same moves and the same true angles
+        assert sorted(other["traj"]) == sorted(got["traj"])
+        for t in got["traj"]:
+            assert all(np.array_equal(x, y) for x, y in zip(other["traj"][t][0], got["traj"][t][0]))
+        ends = [t for t in got["fibres"] if t not in got["traj"]]
+        for t in ends:
+            assert np.array_equal(other["fibres"][t]["alpha"], got["fibres"][t]["alpha"])
 
 
 def _marked(marker):

@@ -19,9 +19,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # jazzy/distribution.yaml for the ROS packages. The three pip-backed keys of
 # rosdep/fps_coords.yaml are absent from both (python3-pyerfa*, python3-mcap*,
 # python3-astropy-iers-data*). A new key in package.xml must be added here after the same check.
+# trajectory_msgs and std_srvs (2026-12-22): both in jazzy/distribution.yaml (common_interfaces).
 ROSDISTRO_KEYS = {
     "rclpy", "rcl_interfaces", "builtin_interfaces", "rosgraph_msgs", "std_msgs", "sensor_msgs",
-    "geometry_msgs", "diagnostic_msgs", "visualization_msgs", "domain_coordinator",
+    "geometry_msgs", "diagnostic_msgs", "visualization_msgs", "trajectory_msgs", "std_srvs", "domain_coordinator",
     "python3-numpy", "python3-yaml", "python3-matplotlib", "python3-pytest",
     "python3-pytest-xdist", "python3-hypothesis", "mcap-ros2-support",
 }

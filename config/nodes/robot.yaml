@@ -8,3 +8,9 @@
     park_beta: 180.0
     max_input_age_s: 5.0
     watchdog_s: 10.0
+    # Moves (issue 13): plan and publish the collision-free move to each new design's first
+    # configuration on /fps/robot/trajectory; the folded lattice (deg); robots that never move.
+    trajectories: true
+    fold_alpha: 10.0
+    fold_beta: 170.0
+    broken_ids: [0]

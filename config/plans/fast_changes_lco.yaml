@@ -33,3 +33,4 @@ fields:
      exposure_s: 60, n_exposures: 1, design: generate, design_seed: 27}
   - {name: c8, field_id: 9208, ra: 79.0, dec: -25.0, position_angle: 14.0, start: next,
      exposure_s: 60, n_exposures: 1, design: generate, design_seed: 28}
+robots: {moves: false}   # field changes every minute: no time for the robot moves (~30 s each way); the contract stress test

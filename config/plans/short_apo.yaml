@@ -4,7 +4,7 @@ name: short-apo
 site: APO
 night: {start: "2026-12-14T04:00:00", end: "2026-12-14T05:00:00"}
 boresight_rate_hz: 1.0
-overhead_s: 30
+overhead_s: 120                 # field change: fold (~30 s) + slew + unfold (~30 s)
 weather:
   temperature: {start: 6.0, end: 4.0}     # linear from dusk to the plan's end
   humidity: 0.3

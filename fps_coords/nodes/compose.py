@@ -25,7 +25,8 @@ from . import NODE_NAMES
 from ._ros import enable_stack_dumps, node_teardown
 
 NODE_CLASSES = dict(design="DesignNode", pointing="PointingNode", field="FieldNode", robot="RobotNode",
-                    guider="GuiderNode", camera="CameraNode", markers="MarkersNode")
+                    guider="GuiderNode", camera="CameraNode", markers="MarkersNode",
+                    positioners="PositionersNode")
 
 
 def default_params_dir():

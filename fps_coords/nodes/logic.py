@@ -779,3 +779,91 @@ class Watchdog:
         if quiet > self.timeout_s:
             return f"no {self.what} for {quiet:.1f} s (watchdog_s {self.timeout_s:g})"
         return None
+
+
+class MoveLogic:
+    """The robot node's moves: the collision-free trajectory from where the robots are to a new
+    configuration, and the fold after it (:mod:`fps_coords.paths`).
+
+    ``model``: the :class:`fps_coords.collision.CollisionModel` the robot node checks with;
+    ``fold_alpha`` / ``fold_beta`` (deg): the folded lattice the night starts and ends in;
+    ``broken``: positioner ids that never move (kept out of the moving set, reported STUCK).
+    ``alpha`` / ``beta`` (N,) deg: the configuration the robots were last sent to (the fold at
+    start). Robots without a target in a configuration (unassigned, unreachable, lost to a
+    collision: robot status flags not 0) stay at (or go to) the fold; the others move to the
+    status' commanded angles."""
+
+    def __init__(self, model, fold_alpha=10.0, fold_beta=170.0, broken=()):
+        self.model = model
+        self.fold_alpha, self.fold_beta = float(fold_alpha), float(fold_beta)
+        ids = np.asarray(model.robots.positioner_id, np.int64)
+        self.positioner_id = ids
+        self.broken = sorted({int(b) for b in broken if int(b) != 0})
+        unknown = sorted(set(self.broken) - set(ids.tolist()))
+        if unknown:
+            raise InputError(f"broken robots {unknown} are not robots of this wok")
+        self.alpha = np.full(len(ids), self.fold_alpha)
+        self.beta = np.full(len(ids), self.fold_beta)
+        self.last = None  # (PathPlan of the last unfold, started from the fold?)
+        self.design_id = None  # design of the configuration the robots were last sent to
+
+    def targets(self, status):
+        """(alpha, beta) deg (N,) end pose of the move to robot status ``status`` (columns)."""
+        ids = np.asarray(status["positioner_id"], np.int64)
+        if not np.array_equal(ids, self.positioner_id):
+            raise InputError("robot status rows are not the wok's robots in RobotTable order")
+        go = (np.asarray(status["flags"]) == 0) & (np.asarray(status["catalog_id"]) >= 0)
+        ta = np.where(go, np.asarray(status["alpha"], float), self.fold_alpha)
+        tb = np.where(go, np.asarray(status["beta"], float), self.fold_beta)
+        brk = np.isin(ids, self.broken)
+        return np.where(brk, self.alpha, ta), np.where(brk, self.beta, tb)
+
+    def folded(self):
+        return bool(np.all(np.abs(self.alpha - self.fold_alpha) < 1e-9) and np.all(np.abs(self.beta - self.fold_beta) < 1e-9))
+
+    def unfold(self, status):
+        """The :class:`fps_coords.paths.PathPlan` from where the robots are to ``status``' configuration.
+        Only a clean plan (its executed path proven collision-free) becomes the robots' configuration."""
+        from ..paths import plan_paths
+
+        ta, tb = self.targets(status)
+        from_fold = self.folded()
+        plan = plan_paths(self.model, ta, tb, start_alpha=self.alpha, start_beta=self.beta,
+                          fold_alpha=self.fold_alpha, fold_beta=self.fold_beta, broken=self.broken or None)
+        if plan.clean:
+            self.alpha, self.beta = plan.alpha[-1].copy(), plan.beta[-1].copy()
+            self.last = (plan, from_fold)
+            self.design_id = int(np.asarray(status["design_id"])[0]) if len(status["design_id"]) else -1
+        return plan
+
+    def fold(self):
+        """The fold of the current configuration (None when the robots are folded already): the
+        last unfold time-reversed when it started from the fold and the robots are where it
+        ended, else a plan of its own."""
+        from ..paths import plan_fold
+
+        if self.folded():
+            return None
+        plan = None
+        if self.last is not None and self.last[1]:
+            end_a, end_b = self.last[0].alpha[-1], self.last[0].beta[-1]
+            if np.array_equal(end_a, self.alpha) and np.array_equal(end_b, self.beta):
+                plan = self.last[0].reversed()
+        if plan is None:
+            plan = plan_fold(self.model, self.alpha, self.beta, fold_alpha=self.fold_alpha, fold_beta=self.fold_beta,
+                             broken=self.broken or None)
+        if plan.clean:
+            self.alpha, self.beta = plan.alpha[-1].copy(), plan.beta[-1].copy()
+            self.last = None
+        return plan
+
+    def records(self, plan, field_id, design_id, config_stamp_ns):
+        """ROBOT_MOVES columns of ``plan``."""
+        n = len(self.positioner_id)
+        full = lambda v, dt: np.full(n, v, dt)  # noqa: E731
+        return dict(field_id=full(field_id, np.int32), positioner_id=self.positioner_id.astype(np.int32),
+                    status=np.asarray(plan.status, np.uint8), unfold=full(plan.direction == "unfold", np.uint8),
+                    target_alpha=np.asarray(plan.alpha[-1], float), target_beta=np.asarray(plan.beta[-1], float),
+                    duration=full(plan.duration, float), min_clearance=full(plan.min_clearance, float),
+                    plan_time=full(plan.plan_time, float), design_id=full(design_id, np.int32),
+                    config_stamp_ns=full(int(config_stamp_ns), np.int64))

@@ -11,6 +11,17 @@ frame). Their defaults are the library's (fps_coords.collision.COLLISION_DEFAULT
 the robots (51.8 / 56.5, which 36 outer robots per wok can reach; the chip edge, 13.824 / 13.824,
 no robot can reach).
 
+Moves (issue 13): ``trajectories`` (default true): on the first clean configuration of a new
+design the node plans the collision-free move of every robot from where they are (the fold at
+start, alpha ``fold_alpha`` / beta ``fold_beta``, default 10 / 170 deg) to that configuration
+(:class:`fps_coords.nodes.logic.MoveLogic`, :func:`fps_coords.paths.plan_paths`) and publishes
+it on ROBOT_TRAJECTORY (``trajectory_msgs/JointTrajectory``, stamped with the configuration's
+stamp, which is the move's start) with the per-robot result on ROBOT_MOVES (reached, folded,
+deadlocked, left folded, stuck, and a /diagnostics WARN with each reason). The service
+``~/fold`` (``std_srvs/Trigger``) folds the robots: the fold trajectory, stamped with the
+node's clock. ``broken_ids``: robots that never move (0 = none). A plan whose executed path is
+not proven collision-free is never published (ERROR diagnostic).
+
 Publishes ROBOT_COMMANDS (JointState, every robot, radians) and ROBOT_STATUS (flags:
 UNASSIGNED_PARKED, UNREACHABLE, COLLISION_FALLBACK) with the wok targets' stamp, and a
 /diagnostics summary per update naming unreachable robots and robots that lost their target to a
@@ -22,12 +33,12 @@ import numpy as np
 
 from fps_msgs_py.diagnostics import Level, flags_status
 from fps_msgs_py.flags import RobotFlags
-from fps_msgs_py.joints import angles_to_joint_state
-from fps_msgs_py.topics import ROBOT_COMMANDS, ROBOT_STATUS, WOK_TARGETS
+from fps_msgs_py.joints import angles_to_joint_state, path_to_joint_trajectory
+from fps_msgs_py.topics import ROBOT_COMMANDS, ROBOT_MOVES, ROBOT_STATUS, ROBOT_TRAJECTORY, WOK_TARGETS
 
 from ..errors import FPSError
 from ._ros import FPSNode, finite, header_ns, run
-from .logic import ROBOT_DEFAULTS, InputGate, RobotLogic, robot_logic
+from .logic import ROBOT_DEFAULTS, InputGate, MoveLogic, RobotLogic, robot_logic
 
 
 class RobotNode(FPSNode):
@@ -49,6 +60,11 @@ class RobotNode(FPSNode):
                      "GFA collision edge, mm from chip centre")
         self.declare("gfa_half_length", D["gfa_half_length"], lambda v: finite(v) and v > 0,
                      "GFA collision edge half length, mm")
+        self.declare("trajectories", True, lambda v: isinstance(v, bool), "plan and publish the move to each new design")
+        self.declare("fold_alpha", 10.0, lambda v: finite(v) and 0 <= v < 360, "alpha of the folded lattice, deg", read_only=True)
+        self.declare("fold_beta", 170.0, lambda v: finite(v) and 0 <= v <= 180, "beta of the folded lattice, deg", read_only=True)
+        self.declare("broken_ids", [0], lambda v: all(isinstance(x, int) and x >= 0 for x in v),
+                     "positioner ids of robots that never move (0 = none)", read_only=True)
         self.declare_freshness(watched=("wok targets",))
         self.inst = inst
         self.gate = InputGate("wok_targets", self.param("max_input_age_s"))
@@ -58,6 +74,86 @@ class RobotNode(FPSNode):
         self.commands_pub = self.create_publisher(ROBOT_COMMANDS.msg_type, ROBOT_COMMANDS.name, ROBOT_COMMANDS.publisher_qos)
         self.status_pub = self.create_publisher(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, ROBOT_STATUS.publisher_qos)
         self.create_subscription(WOK_TARGETS.msg_type, WOK_TARGETS.name, self.on_wok, WOK_TARGETS.qos)
+        self.trajectory_pub = self.create_publisher(ROBOT_TRAJECTORY.msg_type, ROBOT_TRAJECTORY.name,
+                                                    ROBOT_TRAJECTORY.publisher_qos)
+        self.moves_pub = self.create_publisher(ROBOT_MOVES.msg_type, ROBOT_MOVES.name, ROBOT_MOVES.publisher_qos)
+        self.moves = self._move_logic()
+        self.field_of_config = -1
+        self.folded_from = None  # design of the last fold (its remaining updates plan no move)
+        self.config_stamp_ns = 0  # stamp of the configuration the robots were last sent to
+        self.move_stamp_ns = 0  # stamp of the last trajectory published
+        from std_srvs.srv import Trigger
+
+        self.create_service(Trigger, "~/fold", self.on_fold)
+
+    def _move_logic(self):
+        from ..collision import CollisionModel
+
+        model = self.logic.collisions if self.logic.collisions is not None else CollisionModel(self.inst)
+        try:
+            return MoveLogic(model, self.param("fold_alpha"), self.param("fold_beta"), self.param("broken_ids"))
+        except FPSError as exc:
+            raise ValueError(f"robot: parameter broken_ids: {exc}") from None
+
+    def publish_move(self, plan, stamp_ns, field_id, design_id):
+        """The trajectory and per-robot results of a clean ``plan`` starting at ``stamp_ns``."""
+        from ..paths import PathStatus
+
+        self.trajectory_pub.publish(path_to_joint_trajectory(self.moves.positioner_id, plan.time, plan.alpha,
+                                                             plan.beta, stamp_ns))
+        self.moves_pub.publish(ROBOT_MOVES.to_msg(self.moves.records(plan, field_id, design_id, self.config_stamp_ns),
+                                                  stamp_ns))
+        self.move_stamp_ns = stamp_ns
+        st = np.asarray(plan.status)
+        bad = np.flatnonzero((st == PathStatus.DEADLOCKED) | (st == PathStatus.LEFT_FOLDED) | (st == PathStatus.STUCK))
+        if len(bad):
+            why = "; ".join(f"{int(self.moves.positioner_id[r])}: {PathStatus(int(st[r])).name.lower()} ({plan.reason[r]})"
+                            for r in bad[:20])
+            self.problem("move_robots", f"{plan.direction} of design {design_id}: {len(bad)} robots not moved to "
+                                        f"their targets: {why}", Level.WARN, stamp_ns=stamp_ns)
+        else:
+            self.resolve("move_robots")
+
+    def plan_move(self, status, t):
+        """On the first clean configuration of a new design: plan and publish the move to it."""
+        design = int(status["design_id"][0]) if len(status["design_id"]) else -1
+        if not self.param("trajectories") or design in (self.moves.design_id, self.folded_from) \
+                or t <= self.move_stamp_ns:
+            return  # not a new design (or the design just folded from: its later updates move nothing)
+        try:
+            plan = self.moves.unfold(status)
+        except FPSError as exc:
+            self.problem("trajectory", f"cannot plan the move to design {design}: {exc}", Level.ERROR, stamp_ns=t)
+            return
+        if not plan.clean:
+            self.problem("trajectory", f"the move to design {design} is not collision-free, NOT published: "
+                                       f"{len(plan.info.get('colliding_pairs', ()))} pairs", Level.ERROR, stamp_ns=t)
+            return
+        self.resolve("trajectory")
+        self.config_stamp_ns = t
+        self.publish_move(plan, t, int(status["field_id"][0]), design)
+
+    def on_fold(self, request, response):
+        """``~/fold``: fold the robots now (node clock)."""
+        t = max(self.now_ns(), self.move_stamp_ns + 1)
+        design = self.moves.design_id if self.moves.design_id is not None else -1
+        try:
+            plan = self.moves.fold()
+        except FPSError as exc:
+            response.success, response.message = False, f"cannot plan the fold: {exc}"
+            return response
+        if plan is None:
+            response.success, response.message = True, "already folded: no move"
+            return response
+        if not plan.clean:
+            response.success, response.message = False, "the fold is not collision-free: NOT published"
+            self.problem("trajectory", response.message, Level.ERROR, stamp_ns=t)
+            return response
+        self.publish_move(plan, t, self.field_of_config, design)
+        self.moves.design_id, self.folded_from = None, design
+        response.success = True
+        response.message = f"fold stamped {t} ns: {plan.duration:.2f} s"
+        return response
 
     def _configure_collisions(self):
         logic, unknown = robot_logic(self.inst, {k: self.param(k) for k in ROBOT_DEFAULTS})
@@ -66,6 +162,8 @@ class RobotNode(FPSNode):
         else:
             self.resolve("buffer_overrides")
         self.logic.collisions, self.logic.collision_mode = logic.collisions, logic.collision_mode
+        if getattr(self, "moves", None) is not None and logic.collisions is not None:
+            self.moves.model = logic.collisions  # moves are planned with the buffers the node checks with
 
     def on_wok(self, msg):
         rows = self.decode(WOK_TARGETS, msg, "bad_wok_targets", "wok targets")
@@ -97,6 +195,8 @@ class RobotNode(FPSNode):
         if problems["clean"]:
             self.commands_pub.publish(angles_to_joint_state(status["positioner_id"], status["alpha"], status["beta"], t))
             self.resolve("collision")
+            self.field_of_config = int(status["field_id"][0]) if len(status["field_id"]) else -1
+            self.plan_move(status, t)
         else:
             self.problem("collision", "configuration collides, NOT commanded: " + "; ".join(problems["collisions"][:20]),
                          Level.ERROR, stamp_ns=t)

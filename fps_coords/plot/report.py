@@ -106,8 +106,25 @@ def figure_rows(night):
             fits=f"{int(np.sum(sc['accepted'][ms]))} / {int(ms.sum())}",
             err_ppm=f"{f['scale_err_ppm_last']:.2f}" if f is not None and np.isfinite(f["scale_err_ppm_last"]) else "",
             placement_um=f"{max(place):.3f}" if place else "",
+            **_move_cells(pick, f is None),
         ))
     return rows
+
+
+def _move_cells(pick, total):
+    """Report cells of the robot moves (the summary's ``move_`` figures) of the fields in ``pick``."""
+    moved = [g for g in pick if g.get("move_moved")]
+    if not moved:
+        return dict(move_s="", move_robots="", clearance_mm="")
+    unfold = [g["move_unfold_s"] for g in moved]
+    fold = [g["move_fold_s"] for g in moved if np.isfinite(g["move_fold_s"])]
+    add = lambda k: sum(g[k] for g in moved)  # noqa: E731
+    clear = [g["move_clearance_mm"] for g in moved if np.isfinite(g["move_clearance_mm"])]
+    return dict(move_s=(f"{max(unfold):.2f} / {max(fold):.2f}" if fold else f"{max(unfold):.2f} / -")
+                + (" (max)" if total else ""),
+                move_robots=f"{add('move_reached')} / {add('move_deadlocked')} / {add('move_left_folded')} / "
+                            f"{add('move_stuck')}",
+                clearance_mm=f"{min(clear):.3f}" if clear else "")
 
 
 _FIGURE_COLUMNS = (("field", "field"), ("design", "design"), ("start", "window start (UTC)"),
@@ -115,7 +132,9 @@ _FIGURE_COLUMNS = (("field", "field"), ("design", "design"), ("start", "window s
                    ("targets", "targets"), ("placed", "placed (min)"), ("unreachable", "unreachable (max)"),
                    ("outside", "outside field (max)"), ("collision", "lost to collision (max)"),
                    ("fits", "accepted / guider fits"), ("err_ppm", "guider error at the end (ppm)"),
-                   ("placement_um", "placement error from scale, max (um)"))
+                   ("placement_um", "placement error from scale, max (um)"),
+                   ("move_s", "move / fold (s)"), ("move_robots", "robots reached / deadlocked / left folded / stuck"),
+                   ("clearance_mm", "closest clearance on the moves (mm)"))
 
 _COLUMNS = (("field", "field"), ("start", "start (UTC)"), ("end", "end (UTC)"), ("hours", "hours"),
             ("alt", "altitude (deg)"), ("fits", "accepted / guider fits"), ("applied_ppm", "mean applied scale (ppm)"),

@@ -12,6 +12,14 @@ slots through the suite on sim time.
 * ``speed=F``: the clock runs continuously at F x wall time (overheads included) and nodes that fall
   behind simply see fewer updates.
 
+Robot moves (plan ``robots.moves``, issue 13): every field starts with the move from the fold
+and ends by folding. The robot node publishes the move to the field's first configuration
+(stamped with it); the driver then advances the clock by the move's duration (``advance``: a
+boresight tick crossed by the jump is awaited as an update) until the positioners report the
+robots arrived (/fps/sim/fibres stamped with the move's end). After the last update of a field
+it calls the robot node's ``fold`` service and does the same with the fold. A window whose
+start the moves overran starts at the first tick after the robots arrived.
+
 A field change sets the design node's ``design_file`` parameter (the design node republishes
 its design, latched; the pointing node follows the field message at once). Every message on the
 summary topics is fed to a :class:`fps_coords.sim.summary.NightSummary` as it arrives.
@@ -26,15 +34,15 @@ from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
 
 from fps_msgs_py.stamps import ns_to_stamp, stamp_to_ns
-from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DESIGN_FIELD, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_STATUS,
-                                SIM_TRUTH, TOPICS, WOK_TARGETS)
+from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DESIGN_FIELD, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_MOVES,
+                                ROBOT_STATUS, SIM_FIBRES, SIM_TRUTH, TOPICS, WOK_TARGETS)
 
 from ..errors import FPSError
 from ..nodes import NAMESPACE
 from .plan import hhmm, iso
 from .summary import NightSummary
 
-N_SIM_NODES = 6  # design pointing field robot guider camera: each subscribes /clock
+N_SIM_NODES = 6  # design pointing field robot guider camera: each subscribes /clock (+ positioners with moves)
 SETTLE_S = 1.0  # wall seconds between "every node is in the graph" and the first update
 DRAIN_S = 0.5  # wall seconds the driver keeps spinning after the last update (see NightDriver.drain)
 WARMUP_S = 1800.0  # first update this long before the first field (older than the guider's max_age)
@@ -67,6 +75,17 @@ class NightDriver:
         self.boresights = {}  # ms bucket -> {stamp: field id} of every boresight of a design
         self.design_field = None
         self.now_ns = 0
+        self.moves_on = bool(getattr(getattr(plan, "robots", None), "moves", False))
+        self.moves = {}  # trajectory stamp -> (unfold?, duration s, field id)
+        self.arrivals = set()  # stamps of /fps/sim/fibres (start and end of each move)
+        self.moved_design = None  # design the robots were last moved to (None: folded)
+        self.late = {}  # field name -> s the window's start was overrun by the moves
+        self.node.create_subscription(ROBOT_MOVES.msg_type, ROBOT_MOVES.name, self._on_moves, ROBOT_MOVES.qos)
+        self.node.create_subscription(SIM_FIBRES.msg_type, SIM_FIBRES.name,
+                                      lambda m: self.arrivals.add(stamp_to_ns(m.header.stamp)), SIM_FIBRES.publisher_qos)
+        from std_srvs.srv import Trigger
+
+        self.fold_client = self.node.create_client(Trigger, f"/{NAMESPACE}/robot/fold")
         for name in (BORESIGHT.name, WOK_TARGETS.name, ROBOT_STATUS.name, ROBOT_COMMANDS.name, GUIDER_SCALE.name):
             t = TOPICS[name]
             # as the recorder: the writers' history, so a late DDS match still sees the first updates
@@ -86,6 +105,12 @@ class NightDriver:
             self.seen[name].add(t)
             if name == ROBOT_STATUS.name:
                 self.status_field.setdefault(t, self.summary.status[t][0])
+
+    def _on_moves(self, msg):
+        rows = ROBOT_MOVES.from_msg(msg)
+        if len(rows):
+            self.moves[stamp_to_ns(msg.header.stamp)] = (bool(rows["unfold"][0]), float(rows["duration"][0]),
+                                                         int(rows["field_id"][0]))
 
     def _on_field(self, msg):
         self.design_field = int(DESIGN_FIELD.from_msg(msg)[0]["field_id"])
@@ -167,11 +192,13 @@ class NightDriver:
     # ------------------------------------------------------------------ the night
     def wait_ready(self):
         n = self.node
-        self.spin_until(lambda: n.count_subscribers(CLOCK_TOPIC.name) >= N_SIM_NODES
+        need = N_SIM_NODES + (1 if self.moves_on else 0)
+        self.spin_until(lambda: n.count_subscribers(CLOCK_TOPIC.name) >= need
                         and n.count_publishers(ROBOT_STATUS.name) >= 1 and n.count_publishers(GUIDER_SCALE.name) >= 1
                         and n.count_publishers(WOK_TARGETS.name) >= 1 and n.count_publishers(BORESIGHT.name) >= 1
                         and n.count_subscribers(BORESIGHT.name) >= 4 and self.design_field is not None
-                        and self.params.services_are_ready(),
+                        and self.params.services_are_ready()
+                        and (not self.moves_on or self.fold_client.service_is_ready()),
                         max(self.timeout, 60.0), "every node of the suite to come up", republish=False)
         # The graph shows an endpoint before DDS has matched it with every peer (seconds under load):
         # give the matching a moment, or the first updates of the night can miss a reader.
@@ -227,6 +254,7 @@ class NightDriver:
                 if self.design_field != fid:
                     self.set_design(s.design_file)
                 self._warmup(s)
+                self._maybe_move(self.now_ns, fid)
                 first = False
             else:
                 t = self.now_ns + 1_000_000  # 1 ms after the last tick: the slew update, before any timer tick
@@ -236,15 +264,23 @@ class NightDriver:
                 # new design's field message and wait for the next one (the window's first tick) instead.
                 try:
                     self.spin_until(lambda: self.complete(t, fid), 5.0, f"field {s.field.name} to reach the robots")
+                    self._maybe_move(t, fid)
                 except FPSError:
                     self.log(f"night: slew update of field {s.field.name} incomplete; continuing")
             last_ok = time.monotonic()
-            for t in range(s.start_ns, s.end_ns, p):
+            start = s.start_ns
+            if self.now_ns >= start:  # the moves overran the window's start
+                start = self.plan.align(self.now_ns + 1)
+                self.late[s.field.name] = (start - s.start_ns) / 1e9
+                self.log(f"night: field {s.field.name} starts {self.late[s.field.name]:.0f} s late: the robots "
+                         f"arrived at {iso(self.now_ns)[11:19]}")
+            for t in range(start, s.end_ns, p):
                 self.set_clock(t)
                 what = f"the update at {hhmm(t)} of field {s.field.name}"
                 try:
                     self.spin_until(lambda: self.complete(t, fid), min(self.gap_s, self.timeout), what)
                     last_ok = time.monotonic()
+                    self._maybe_move(t, fid)
                 except NightInterrupted:
                     raise
                 except FPSError:
@@ -252,7 +288,95 @@ class NightDriver:
                         raise FPSError(f"night driver: timed out after {self.timeout:g} s waiting for {what} "
                                        f"(no update complete since)") from None
                     self._gap(t, s)
+            self._fold(fid)
             progress and progress(s, time.monotonic() - w0)
+
+    # ------------------------------------------------------------------ robot moves
+    def advance(self, t_ns, field_id):
+        """Set the clock to ``t_ns``; a boresight tick the jump crosses fires the pointing node's
+        timer once (an update stamped ``t_ns``), which is awaited like any update."""
+        p = self.plan.period_ns
+        before = self.now_ns
+        self.set_clock(t_ns)
+        if t_ns // p > before // p:
+            try:
+                self.spin_until(lambda: self.complete(t_ns, field_id), min(self.gap_s, self.timeout),
+                                f"the update at {iso(t_ns)[11:19]} during a robot move")
+            except NightInterrupted:
+                raise
+            except FPSError:
+                self.log(f"night: the update at {iso(t_ns)[11:19]} during a robot move is incomplete; continuing")
+
+    def _maybe_move(self, t, field_id):
+        """After update ``t`` is complete: the first configuration of a design the robots were not
+        moved to is where the robot node plans the move (published before the status): execute it."""
+        if not self.moves_on:
+            return
+        ts = self.update_stamp(t, field_id)
+        st = self.summary.status.get(ts)
+        if st is None or st[0] != field_id or st[4] == self.moved_design:
+            return
+        self.moved_design = st[4]
+        self._execute_move(ts, field_id, unfold=True, wait_s=10.0)
+
+    def _execute_move(self, stamp, field_id, unfold, wait_s=30.0):
+        """Wait for the move stamped ``stamp`` (the robot node plans it on the configuration's
+        update, or on the fold request), advance the clock over it and wait for the robots to
+        arrive. No move (moves off, or the robot node published none) costs nothing."""
+        if not self.moves_on:
+            return None
+        try:
+            self.spin_until(lambda: stamp in self.moves, wait_s, f"the robot move stamped {stamp}")
+        except NightInterrupted:
+            raise
+        except FPSError:
+            self.log(f"night: no robot move stamped {iso(stamp)[11:19]} for field {field_id} "
+                     f"({'unfold' if unfold else 'fold'}): the robots stay where they are")
+            return None
+        duration = self.moves[stamp][1]
+        end = stamp + int(round(duration * 1e9))
+        try:  # the positioners took it (their fibres at the move's start): the clock may run over it
+            self.spin_until(lambda: stamp in self.arrivals, wait_s, f"the positioners to take the move stamped {stamp}")
+        except NightInterrupted:
+            raise
+        except FPSError:
+            self.log(f"night: the positioners did not take the move stamped {iso(stamp)[11:19]} (refused?)")
+            return None
+        self.advance(max(end, self.now_ns), field_id)
+        try:
+            self.spin_until(lambda: end in self.arrivals, wait_s, f"the robots to arrive at {iso(end)[11:19]}")
+        except NightInterrupted:
+            raise
+        except FPSError:
+            self.log(f"night: the positioners did not report the end of the move stamped {iso(stamp)[11:19]}")
+        return end
+
+    def _fold(self, field_id):
+        """Fold the robots after a field (the robot node's ``fold`` service) and execute the fold."""
+        if not self.moves_on:
+            return
+        if not self.fold_client.wait_for_service(timeout_sec=self.timeout):
+            self.log("night: the robot node's fold service is not available: the robots are not folded")
+            return
+        known = set(self.moves)
+        fut = self.fold_client.call_async(self._trigger())
+        self.spin_until(fut.done, self.timeout, "the robot node to fold")
+        res = fut.result()
+        if not res.success:
+            self.log(f"night: fold refused: {res.message}")
+            return
+        if res.message.startswith("already folded"):
+            return
+        self.spin_until(lambda: set(self.moves) - known, 30.0, "the fold trajectory")
+        stamp = max(set(self.moves) - known)
+        self._execute_move(stamp, field_id, unfold=False)
+        self.moved_design = None
+
+    @staticmethod
+    def _trigger():
+        from std_srvs.srv import Trigger
+
+        return Trigger.Request()
 
     def _gap(self, t, slot):
         """Give up update ``t`` (a node is down): record what was missing, re-set the design when
@@ -287,10 +411,23 @@ class NightDriver:
                 continue
             if s is not observed[0]:
                 self.set_design(s.design_file)
+            tick = lambda: self.set_clock(max(self.now_ns, sim0 + int(self.speed * (time.monotonic() - wall) * 1e9)))  # noqa: E731
             while self.now_ns < s.end_ns:
                 self._check_stop()
-                self.set_clock(max(self.now_ns, sim0 + int(self.speed * (time.monotonic() - wall) * 1e9)))
+                tick()
                 self.executor.spin_once(timeout_sec=0.005)
+            if self.moves_on:  # fold, and let the clock run until the robots are folded
+                known = set(self.moves)
+                fut = self.fold_client.call_async(self._trigger())
+                self.spin_until(fut.done, self.timeout, "the robot node to fold", republish=False)
+                if fut.result().success and not fut.result().message.startswith("already folded"):
+                    self.spin_until(lambda: set(self.moves) - known, 30.0, "the fold trajectory", republish=False)
+                    stamp = max(set(self.moves) - known)
+                    end = stamp + int(round(self.moves[stamp][1] * 1e9))
+                    while end not in self.arrivals:
+                        self._check_stop()
+                        tick()
+                        self.executor.spin_once(timeout_sec=0.005)
             progress and progress(s, time.monotonic() - w0)
 
     def close(self):

@@ -40,13 +40,38 @@ class PlanError(ConfigurationError):
 
 
 _TOP_KEYS = {"name", "site", "night", "boresight_rate_hz", "altitude_limit", "overhead_s", "weather", "truth",
-             "fields", "description"}
+             "fields", "description", "robots"}
+_ROBOTS_KEYS = {"moves", "broken", "blind_error_um", "seed"}
 _FIELD_KEYS = {"name", "field_id", "ra", "dec", "position_angle", "start", "exposure_s", "n_exposures", "design",
                "design_seed", "fill"}
 _TRUTH_KEYS = {"seed", "initial_error_ppm", "ppm_per_c", "drift_ppm_per_hour", "rotation_deg", "offset_mm",
                "centroid_noise_pix"}
 _WEATHER_KEYS = {"temperature", "humidity", "pressure"}
 _SAMPLE_S = 300.0  # altitude sampling step of the checks
+
+
+def _robots(path, doc, site, truth_seed):
+    if not isinstance(doc, dict):
+        raise PlanError(f"{path}: robots must be a mapping, got {doc!r}")
+    _unknown(path, "robots", doc, _ROBOTS_KEYS)
+    moves = doc.get("moves", True)
+    if not isinstance(moves, bool):
+        raise PlanError(f"{path}: robots: moves must be true or false, got {moves!r}")
+    broken = doc.get("broken", [])
+    if not isinstance(broken, list):
+        raise PlanError(f"{path}: robots: broken must be a list of positioner ids, got {broken!r}")
+    broken = tuple(_num(path, "robots", "broken", b, 1, 2**31 - 1, integer=True) for b in broken)
+    if broken:
+        from ..instrument import Instrument
+
+        known = set(np.asarray(Instrument(site.name).robots.positioner_id).tolist())
+        unknown = sorted(set(broken) - known)
+        if unknown:
+            raise PlanError(f"{path}: robots: broken robots {unknown} are not robots of the {site.name} wok")
+    return RobotsPlan(moves=moves, broken=broken,
+                      blind_error_um=float(_num(path, "robots", "blind_error_um", doc.get("blind_error_um", 50.0),
+                                                0.0, 10000.0)),
+                      seed=_num(path, "robots", "seed", doc.get("seed", truth_seed), 0, 2**31 - 1, integer=True))
 
 
 def iso(ns):
@@ -71,6 +96,19 @@ class FieldPlan:
     design: str  # "generate" or an absolute path
     design_seed: int = 0
     fill: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotsPlan:
+    """The plan's ``robots`` mapping: ``moves`` (default true: every field starts with the
+    planned move from the fold and ends by folding, executed by the simulated positioners);
+    ``broken`` positioner ids that never move; ``blind_error_um`` (fibre RMS of the blind-move
+    error, default 50); ``seed`` of that error (default the truth's seed)."""
+
+    moves: bool = True
+    broken: tuple = ()
+    blind_error_um: float = 50.0
+    seed: int = 0
 
 
 @dataclasses.dataclass
@@ -101,6 +139,7 @@ class Plan:
     weather: WeatherModel
     truth: TruthModel
     fields: list
+    robots: RobotsPlan = dataclasses.field(default_factory=RobotsPlan)
 
     @property
     def period_ns(self):
@@ -276,6 +315,7 @@ def load_plan(path):
         centroid_noise_pix=_num(path, "truth", "centroid_noise_pix", tr.get("centroid_noise_pix", 0.05), 0.0, 5.0),
         seed=_num(path, "truth", "seed", tr.get("seed", 0), 0, 2**31 - 1, integer=True))
 
+    robots = _robots(path, doc.get("robots") or {}, site, truth.seed)
     if not isinstance(doc["fields"], list) or not doc["fields"]:
         raise PlanError(f"{path}: fields must be a non-empty list")
     base = os.path.dirname(os.path.abspath(path))
@@ -290,7 +330,7 @@ def load_plan(path):
         names.add(f.name)
         ids.add(f.field_id)
     plan = Plan(path, str(doc.get("name", os.path.splitext(os.path.basename(path))[0])), site, t0, t1, float(rate),
-                float(alt_lim), float(overhead), weather, truth, fields)
+                float(alt_lim), float(overhead), weather, truth, fields, robots)
     for f in fields:  # a field that never rises above the limit tonight is a plan error
         ts = np.arange(t0, t1 + 1, int(_SAMPLE_S * NS))
         alts = np.array([plan.altitude(f, t) for t in ts])

@@ -24,9 +24,11 @@ def _topics():
 
 
 def summary_topics():
-    """The topics a NightSummary reads (boresight, wok targets, robot status and commands, guider scale)."""
+    """The topics a NightSummary reads (boresight, wok targets, robot status and commands, guider
+    scale, robot moves)."""
     T = _topics()
-    return (T.BORESIGHT.name, T.WOK_TARGETS.name, T.ROBOT_STATUS.name, T.ROBOT_COMMANDS.name, T.GUIDER_SCALE.name)
+    return (T.BORESIGHT.name, T.WOK_TARGETS.name, T.ROBOT_STATUS.name, T.ROBOT_COMMANDS.name, T.GUIDER_SCALE.name,
+            T.ROBOT_MOVES.name)
 
 
 def __getattr__(name):
@@ -45,6 +47,7 @@ class NightSummary:
         self.commands = {}  # stamp -> (ids, alpha deg, beta deg)
         self.n_commands = 0
         self.command_stamps = set()  # stamps of every robot command (gaps: updates without one)
+        self.moves = {}  # trajectory stamp -> dict of one robot move (see _move_row)
 
     def add(self, topic, log_time_ns, publish_time_ns, msg):
         from fps_msgs_py.stamps import stamp_to_ns
@@ -74,6 +77,8 @@ class NightSummary:
             row = GUIDER_SCALE.from_msg(msg)[0]
             self.scale[stamp_to_ns(msg.header.stamp)] = (int(row["field_id"]), float(row["applied_scale"]),
                                                          int(row["accepted"]), float(row["scale"]))
+        elif topic == T.ROBOT_MOVES.name:
+            self.moves[stamp_to_ns(msg.header.stamp)] = _move_row(T.ROBOT_MOVES.from_msg(msg))
         elif topic == ROBOT_COMMANDS.name:
             self.n_commands += 1
             self.command_stamps.add(stamp_to_ns(msg.header.stamp))
@@ -106,8 +111,10 @@ class NightSummary:
             wk = inwin(self.wok)
             sc = inwin(self.scale)
             placed = [self.status[t][1] for t in st]
+            mv = field_moves(self.moves, fid, s.start_ns, s.end_ns)
+            arrived = mv["unfold"]["end_ns"] if mv["unfold"] else s.start_ns  # a window the move overran starts later
             ticks = range(s.start_ns, s.end_ns, int(period_ns)) if period_ns else st
-            gaps = [t for t in ticks if t not in self.command_stamps]
+            gaps = [t for t in ticks if t not in self.command_stamps and t > arrived]
             # placement error: the scale used for the wok at t is the guider's last applied before t
             place_um, place_rms_um = [], []
             for t in wk:
@@ -136,7 +143,8 @@ class NightSummary:
                 scale_err_ppm_last=e[-1] if e else float("nan"),
                 scale_err_ppm_max_after=float(np.max(np.abs(e[min(len(e), 10):]))) if len(e) > 10 else float("nan"),
                 placement_um_max=max(place_um, default=float("nan")),
-                placement_um_rms=float(np.sqrt(np.mean(np.square(place_um)))) if place_um else float("nan")))
+                placement_um_rms=float(np.sqrt(np.mean(np.square(place_um)))) if place_um else float("nan"),
+                **{f"move_{k}": v for k, v in move_figures(mv).items()}))
         err = np.array(err_ppm)
         conv = converged_after(err)
         return dict(fields=fields, observed=sum(not f["skipped"] for f in fields),
@@ -147,6 +155,49 @@ class NightSummary:
                     max_error_after_convergence_ppm=float(np.max(np.abs(err[conv:]))) if conv is not None else float("nan"),
                     placement_um_max=max((f.get("placement_um_max", 0.0) for f in fields
                                           if not f["skipped"] and np.isfinite(f["placement_um_max"])), default=0.0))
+
+
+def _move_row(rows):
+    """One ROBOT_MOVES message as the summary keeps it: counts per PathStatus, not the robots."""
+    st = rows["status"]
+    first = lambda c, d: type(d)(rows[c][0]) if len(rows) else d  # noqa: E731
+    return dict(field_id=first("field_id", -1), design_id=first("design_id", -1), unfold=bool(first("unfold", 0)),
+                duration=first("duration", 0.0), min_clearance=first("min_clearance", float("nan")),
+                plan_time=first("plan_time", 0.0), n=len(rows),
+                reached=int(np.count_nonzero(st == 0)), folded=int(np.count_nonzero(st == 1)),
+                deadlocked=int(np.count_nonzero(st == 2)), left_folded=int(np.count_nonzero(st == 3)),
+                stuck=int(np.count_nonzero(st == 4)))
+
+
+def field_moves(moves, field_id, start_ns, end_ns):
+    """The field's moves: ``unfold`` (the move to its configuration: the last one of the field
+    stamped before the window's end) and ``fold`` (the first fold of the field after that), each
+    a :func:`_move_row` dict with its ``stamp_ns`` and ``end_ns``, or None."""
+    out = dict(unfold=None, fold=None)
+    for t in sorted(moves):
+        m = moves[t]
+        if m["field_id"] != field_id:
+            continue
+        row = dict(m, stamp_ns=t, end_ns=t + int(round(m["duration"] * 1e9)))
+        if m["unfold"] and t < end_ns:
+            out["unfold"], out["fold"] = row, None
+        elif not m["unfold"] and out["unfold"] is not None and out["fold"] is None and t >= out["unfold"]["stamp_ns"]:
+            out["fold"] = row
+    return out
+
+
+def move_figures(mv):
+    """Per-field move figures (``move_`` keys of a summary field): unfold / fold durations (s,
+    NaN: no move), robots reached / folded (unassigned) / deadlocked / left folded / stuck of the
+    unfold, the closest clearance (mm) of both moves, the time the robots arrived."""
+    u, f = mv["unfold"], mv["fold"]
+    nan = float("nan")
+    clear = [m["min_clearance"] for m in (u, f) if m is not None]
+    return dict(unfold_s=u["duration"] if u else nan, fold_s=f["duration"] if f else nan,
+                reached=u["reached"] if u else 0, folded=u["folded"] if u else 0,
+                deadlocked=u["deadlocked"] if u else 0, left_folded=u["left_folded"] if u else 0,
+                stuck=u["stuck"] if u else 0, clearance_mm=min(clear) if clear else nan,
+                arrived_ns=u["end_ns"] if u else None, moved=u is not None)
 
 
 def converged_after(err_ppm, limit=CONVERGED_PPM):
@@ -194,7 +245,7 @@ def placement_notes(summary):
 
 def format_summary(summary, plan, wall_s=None):
     """The end-of-night report, as lines."""
-    from .plan import hhmm
+    from .plan import hhmm, iso
 
     lines = [f"night {plan.name} at {plan.site.name}: {summary['observed']} fields observed, "
              f"{summary['skipped']} skipped, {summary['updates']} pipeline updates, "
@@ -210,6 +261,17 @@ def format_summary(summary, plan, wall_s=None):
                      f"{f['unreachable_max']:>7} {f['outside_max']:>7} {f['lost_max']:>5} "
                      f"{f['scale_err_ppm_last']:>8.2f} {f['placement_um_max']:>9.3f}"
                      + (f"  ({f['note']})" if f["note"] else ""))
+    moved = [f for f in summary["fields"] if not f["skipped"] and f.get("move_moved")]
+    if moved:
+        lines.append(f"{'moves':>8} {'id':>6} {'unfold s':>8} {'fold s':>7} {'reached':>7} {'unassig':>7} "
+                     f"{'deadlock':>8} {'l.folded':>8} {'stuck':>5} {'clear mm':>8} {'arrived':>8}")
+        for f in moved:
+            late = f["move_arrived_ns"] - f["start_ns"]
+            lines.append(f"{f['name']:>8} {f['field_id']:>6} {f['move_unfold_s']:>8.2f} {f['move_fold_s']:>7.2f} "
+                         f"{f['move_reached']:>7} {f['move_folded']:>7} {f['move_deadlocked']:>8} "
+                         f"{f['move_left_folded']:>8} {f['move_stuck']:>5} {f['move_clearance_mm']:>8.3f} "
+                         f"{iso(f['move_arrived_ns'])[11:19]:>8}" + (f"  (window started {late / 1e9:.0f} s late)"
+                                                                    if late > 0 else ""))
     for f in summary["fields"]:
         if not f["skipped"] and f["no_command"]:
             from .plan import iso

@@ -1,0 +1,181 @@
+"""A simulated Focal Plane System: 500 robots that execute trajectories as real ones do, with a
+blind-move error, broken robots that never move, and a refusal of any trajectory that would
+collide. Plain numpy (no rclpy): :mod:`fps_coords.nodes.fps_sim` is its node.
+
+Angles are degrees, times ns since the Unix epoch (sim time) unless named ``_s`` (seconds).
+
+The blind-move error: at the end of every move each moving robot is off its commanded end pose
+by a random (alpha, beta) error, drawn per robot and per move from a generator seeded by
+(``seed``, the trajectory's stamp), so a rerun is identical. Its size is set at the fibre: the
+angle errors are scaled by the robot's own Jacobian at the end pose so that the fibre's 2-D error
+is ``blind_error_um`` RMS (50 um by default, as SDSS-V's blind moves). During a move the error
+passes linearly (in time) from the previous move's to this one's, so the motion is continuous.
+"""
+
+import numpy as np
+
+from ..collision import CollisionModel
+from ..errors import InputError
+from ..instrument import Instrument
+from ..paths import FOLD_ALPHA, FOLD_BETA, element_name, verify_path
+
+NS = 1_000_000_000
+#: A trajectory whose first point is further than this (deg) from where a robot is is refused.
+START_TOLERANCE_DEG = 1.0
+#: How far (deg) a broken robot may "move" in a trajectory (rounding) before it is refused.
+BROKEN_TOLERANCE_DEG = 1e-6
+
+
+class SimulatedFPS:
+    """The robots of one wok.
+
+    ``instrument``: an :class:`Instrument` or site name; ``model``: the :class:`CollisionModel`
+    trajectories are checked with (default: the instrument's, library defaults); ``seed``;
+    ``blind_error_um`` (fibre RMS, um; 0 = perfect robots); ``broken``: positioner ids that
+    never move (kept at their start pose); ``fold_alpha`` / ``fold_beta``: where every robot
+    starts (deg). ``positioner_id`` (N,) is the robots' order (RobotTable order)."""
+
+    def __init__(self, instrument, *, model=None, seed=0, blind_error_um=50.0, broken=(), fold_alpha=FOLD_ALPHA,
+                 fold_beta=FOLD_BETA):
+        self.inst = instrument if isinstance(instrument, Instrument) else Instrument(instrument)
+        self.model = model if model is not None else CollisionModel(self.inst)
+        self.positioner_id = np.asarray(self.inst.robots.positioner_id, np.int64)
+        n = len(self.positioner_id)
+        if not (np.isfinite(blind_error_um) and blind_error_um >= 0):
+            raise InputError(f"blind_error_um must be >= 0 um, got {blind_error_um!r}")
+        self.seed, self.blind_error_um = int(seed), float(blind_error_um)
+        self._index = {int(p): k for k, p in enumerate(self.positioner_id)}
+        broken = [int(b) for b in broken if int(b) != 0]
+        unknown = [b for b in broken if b not in self._index]
+        if unknown:
+            raise InputError(f"broken robots {unknown} are not robots of this wok")
+        self.broken = np.zeros(n, bool)
+        self.broken[[self._index[b] for b in broken]] = True
+        self.cmd_alpha = np.full(n, float(fold_alpha))  # last commanded end pose
+        self.cmd_beta = np.full(n, float(fold_beta))
+        self.err = np.zeros((2, n))  # actual - commanded at rest (deg)
+        self.move = None  # the trajectory being executed (dict), until it has ended
+        self.last_stamp_ns = 0  # stamp of the last trajectory executed
+        self.executed = []  # (stamp ns, duration s) of every trajectory executed
+        self.refused = []  # (stamp ns, reason) of every trajectory refused
+
+    # ------------------------------------------------------------------ state
+    def moving(self, t_ns):
+        return self.move is not None and t_ns < self.move["end_ns"]
+
+    def angles_at(self, t_ns):
+        """(alpha, beta) deg (N,): where the robots actually are at ``t_ns``."""
+        m = self.move
+        if m is None or t_ns >= m["end_ns"]:
+            if m is not None:
+                self._finish()
+            return self.cmd_alpha + self.err[0], self.cmd_beta + self.err[1]
+        s = max(0.0, (t_ns - m["start_ns"]) / NS)
+        t = m["time"]
+        k = int(np.clip(np.searchsorted(t, s, side="right") - 1, 0, len(t) - 2)) if len(t) > 1 else 0
+        if len(t) > 1:
+            f = (s - t[k]) / (t[k + 1] - t[k])
+            a = m["alpha"][k] + f * (m["alpha"][k + 1] - m["alpha"][k])
+            b = m["beta"][k] + f * (m["beta"][k + 1] - m["beta"][k])
+        else:
+            a, b = m["alpha"][0], m["beta"][0]
+        w = min(1.0, s / max(t[-1], 1e-9))
+        e = (1.0 - w) * m["err0"] + w * m["err1"]
+        return a + e[0], b + e[1]
+
+    def _finish(self):
+        m, self.move = self.move, None
+        self.cmd_alpha, self.cmd_beta = m["alpha"][-1].copy(), m["beta"][-1].copy()
+        self.err = m["err1"]
+
+    def end_ns(self):
+        """End (ns) of the move being executed, or None."""
+        return None if self.move is None else self.move["end_ns"]
+
+    def ticks(self, after_ns, upto_ns, rate_hz=10.0):
+        """The ``rate_hz`` grid of sim time in (``after_ns``, ``upto_ns``] (ns, int64)."""
+        p = int(round(NS / rate_hz))
+        first = (int(after_ns) // p + 1) * p
+        return np.arange(first, int(upto_ns) + 1, p, dtype=np.int64)
+
+    def fibres(self, t_ns, fiber="boss"):
+        """True wok (x, y) mm (N,) of each robot's ``fiber`` at ``t_ns``, with the angles."""
+        a, b = self.angles_at(t_ns)
+        x, y, ok = self.inst.convert(a, b, from_frame="positioner", to_frame="wok", robot=self.positioner_id,
+                                     fiber=fiber)
+        return np.where(ok, x, np.nan), np.where(ok, y, np.nan), a, b
+
+    # ------------------------------------------------------------------ trajectories
+    def execute(self, stamp_ns, positioner_ids, time_s, alpha, beta):
+        """Take a trajectory (as :func:`fps_msgs_py.joints.joint_trajectory_to_path` returns it)
+        starting at ``stamp_ns``. Returns ``(True, "")`` when it is executed, else ``(False,
+        reason)``: it is refused -- never executed -- when it names other robots than the wok's,
+        starts while another move runs or away from where a robot is, moves a broken robot, or
+        would collide anywhere along the executed (interpolated) motion (:func:`verify_path`)."""
+        ok, why = self._accept(int(stamp_ns), positioner_ids, time_s, alpha, beta)
+        if not ok:
+            self.refused.append((int(stamp_ns), why))
+        return ok, why
+
+    def _accept(self, stamp_ns, ids, time_s, alpha, beta):
+        ids = np.asarray(ids, np.int64)
+        n = len(self.positioner_id)
+        if len(ids) != n or set(ids.tolist()) != set(self._index):
+            extra = sorted(set(ids.tolist()) - set(self._index))[:5]
+            missing = sorted(set(self._index) - set(ids.tolist()))[:5]
+            return False, f"trajectory names other robots than the wok's (unknown {extra}, missing {missing})"
+        order = np.array([self._index[int(p)] for p in ids])
+        a = np.empty((len(time_s), n))
+        b = np.empty_like(a)
+        a[:, order] = np.asarray(alpha, float)
+        b[:, order] = np.asarray(beta, float)
+        t = np.asarray(time_s, float)
+        if self.move is not None and stamp_ns < self.move["end_ns"]:
+            return False, (f"starts at {stamp_ns} ns while the move stamped {self.move['start_ns']} ns runs "
+                           f"until {self.move['end_ns']} ns")
+        if stamp_ns <= self.last_stamp_ns:
+            return False, f"stamp {stamp_ns} ns is not after the last trajectory's ({self.last_stamp_ns} ns)"
+        self.angles_at(stamp_ns)  # ends a finished move
+        off = np.maximum(np.abs((a[0] - self.cmd_alpha + 180.0) % 360.0 - 180.0), np.abs(b[0] - self.cmd_beta))
+        if (off > START_TOLERANCE_DEG).any():
+            r = int(np.argmax(off))
+            return False, (f"robot {int(self.positioner_id[r])} starts {off[r]:.2f} deg from where it is "
+                           f"(limit {START_TOLERANCE_DEG:g} deg)")
+        moved = (np.abs(a - self.cmd_alpha).max(axis=0) > BROKEN_TOLERANCE_DEG) | \
+                (np.abs(b - self.cmd_beta).max(axis=0) > BROKEN_TOLERANCE_DEG)
+        if (moved & self.broken).any():
+            bad = self.positioner_id[moved & self.broken][:10].tolist()
+            return False, f"moves broken robots {bad}"
+        check = verify_path(self.model, t, a, b)
+        if not check.clean:
+            i, j = check.colliding_pairs[0]
+            return False, (f"would collide: {len(check.colliding_pairs)} pairs, first {element_name(self.model, i)} "
+                           f"with {element_name(self.model, j)} at {check.times[0]:.2f} s")
+        err1 = self._blind_errors(stamp_ns, a[-1], b[-1], moved)
+        err1[:, ~moved] = self.err[:, ~moved]  # a robot that does not move keeps its error
+        self.move = dict(start_ns=stamp_ns, end_ns=stamp_ns + int(round(t[-1] * NS)), time=t, alpha=a, beta=b,
+                         err0=self.err.copy(), err1=err1)
+        self.last_stamp_ns = stamp_ns
+        self.executed.append((stamp_ns, float(t[-1])))
+        return True, ""
+
+    def _blind_errors(self, stamp_ns, alpha, beta, moved):
+        """(2, N) deg: each moving robot's end-pose error, fibre RMS ``blind_error_um``."""
+        n = len(alpha)
+        if self.blind_error_um == 0:
+            return np.zeros((2, n))
+        rng = np.random.default_rng([self.seed, stamp_ns & 0x7FFF_FFFF_FFFF_FFFF])
+        z = rng.standard_normal((2, n))
+        eps = 1e-3  # deg: numerical Jacobian of the fibre position
+        conv = lambda a, b: self.inst.convert(a, b, from_frame="positioner", to_frame="wok",  # noqa: E731
+                                              robot=self.positioner_id)[:2]
+        x0, y0 = conv(alpha, beta)
+        xa, ya = conv(alpha + eps, beta)
+        xb, yb = conv(alpha, beta + eps)
+        ja = np.hypot(xa - x0, ya - y0) / eps  # mm per deg
+        jb = np.hypot(xb - x0, yb - y0) / eps
+        # E|dxy|^2 ~ s^2 (ja^2 + jb^2) for independent unit normals scaled by s (deg)
+        s = (self.blind_error_um * 1e-3) / np.sqrt(ja * ja + jb * jb)
+        e = z * s
+        e[:, ~moved] = 0.0
+        return e
