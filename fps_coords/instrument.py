@@ -253,7 +253,7 @@ class _Context:
         if {src, dst} == {"icrs", "observed"}:
             fn = _sky.icrs_to_observed if src == "icrs" else _sky.observed_to_icrs
             motion = self.motion
-            wl = self.wave if isinstance(self.wave, str) else np.vectorize(WAVELENGTHS.get)(self.wave)
+            wl = self.wave if isinstance(self.wave, str) else np.vectorize(WAVELENGTHS.get, otypes=[float])(self.wave)
             return fn(a, b, wavelength=wl, **obs.sky_kwargs(), **motion)
         if {src, dst} == {"observed", "field"}:
             fn = _field.observed_to_field if src == "observed" else _field.field_to_observed

@@ -133,3 +133,13 @@ def test_configuration_errors(setup):
                      fiber="laser")
     with pytest.raises(fc.ConfigurationError, match="dec 95"):
         inst.observation(ra=1.0, dec=95.0, position_angle=0.0, time="2026-12-14T04:00:00")
+
+
+def test_empty_arrays_with_an_empty_fibre_list_convert_to_empty(setup):
+    # found by the fuzz test (2026-12-22): np.vectorize of the fibre wavelengths refused size-0 input
+    inst, obs = setup
+    e = np.array([], float)
+    a, b, ok = inst.convert(e, e, from_frame="icrs", to_frame="observed", observation=obs, fiber=[])
+    assert a.shape == b.shape == ok.shape == (0,)
+    a, b, ok = inst.convert(e, e, from_frame="observed", to_frame="icrs", observation=obs, fiber=np.array([], str))
+    assert a.shape == (0,)
