@@ -46,11 +46,12 @@ LOCKSTEP_SCALE_WAIT_S = 5.0
 
 
 def suite_parameters(plan, slots, rate_hz=None, lockstep=True):
-    """{node: {param: value}} of the simulation nodes for ``plan`` (sim time, site, truth)."""
+    """{node: {param: value}} of the simulation nodes for ``plan`` (sim time, site, truth): the
+    nodes of :func:`sim_nodes` (the positioners only when the plan moves robots)."""
     first = next(s for s in slots if not s.skipped)
     site = plan.site.name
     common = {"use_sim_time": True}
-    return dict(
+    out = dict(
         design={**common, "design_file": first.design_file},
         pointing={**common, "site": site, "rate_hz": float(rate_hz or plan.rate_hz),
                   "altitude_limit": float(plan.altitude_limit), "field_id": first.field.field_id,
@@ -65,6 +66,7 @@ def suite_parameters(plan, slots, rate_hz=None, lockstep=True):
                      "blind_error_um": float(plan.robots.blind_error_um),
                      "broken_ids": [int(b) for b in plan.robots.broken] or [0]},
     )
+    return {k: v for k, v in out.items() if k in sim_nodes(plan)}
 
 
 def sim_nodes(plan):
@@ -156,9 +158,7 @@ def run_night(plan_path, *, speed=None, compose=False, output=None, rate_hz=None
     try:
         if recorder is not None:
             wait_recorder_ready(driver)
-        nodes = sim_nodes(plan)
-        params = {k: v for k, v in params.items() if k in nodes}
-        suite = launch(nodes, params, compose=compose, stdout=node_output, stderr=node_output)
+        suite = launch(sim_nodes(plan), params, compose=compose, stdout=node_output, stderr=node_output)
         driver.run(progress)
     except NightInterrupted:
         interrupted = True

@@ -40,9 +40,9 @@ from fps_coords.sim.summary import CONVERGED_PPM, NightSummary, TOPICS as SUMMAR
 from fps_msgs_py.joints import joint_state_to_angles  # noqa: E402
 from fps_msgs_py.stamps import stamp_to_ns  # noqa: E402
 from fps_msgs_py.topics import (BORESIGHT, DESIGN_FIELD, GUIDER_CENTROIDS, GUIDER_EXPECTED, GUIDER_SCALE,  # noqa: E402
-                                ROBOT_COMMANDS, ROBOT_STATUS, SIM_TRUTH, WOK_TARGETS)
+                                ROBOT_COMMANDS, ROBOT_MOVES, ROBOT_STATUS, SIM_TRUTH, WOK_TARGETS)
 from launch_scripts.launch_suite import launch  # noqa: E402
-from launch_scripts.night import SIM_NODES, start_recorder, suite_parameters, wait_recorder_ready  # noqa: E402
+from launch_scripts.night import sim_nodes, start_recorder, suite_parameters, wait_recorder_ready  # noqa: E402
 
 SHORT = os.path.join(ROOT, "config", "plans", "short_apo.yaml")
 GAP_S = 2.0  # wall seconds the driver waits for an update before recording a gap
@@ -72,7 +72,7 @@ FAULTS = (("pointing", 0, 15, DEAD_S), ("field", 0, 35, DEAD_S), ("robot", 0, 55
           ("design", 1, 5, 0.5), ("guider", 1, 60, DEAD_S))
 DISCOVERY_S = 3.0  # a restarted node's messages this soon after its restart may precede the recorder's match
 STREAMS = (BORESIGHT.name, WOK_TARGETS.name, ROBOT_COMMANDS.name, ROBOT_STATUS.name, GUIDER_EXPECTED.name,
-           GUIDER_CENTROIDS.name, GUIDER_SCALE.name, SIM_TRUTH.name, DESIGN_FIELD.name)
+           GUIDER_CENTROIDS.name, GUIDER_SCALE.name, SIM_TRUTH.name, DESIGN_FIELD.name, ROBOT_MOVES.name)
 
 
 class ReceivedSummary(NightSummary):
@@ -159,7 +159,7 @@ def run_night_with(plan_path, workdir, *, faults=(), recorder_kill=None, gap_s=G
         threads.append(threading.Thread(target=watcher, daemon=True))
     try:
         wait_recorder_ready(driver)
-        suite = launch(SIM_NODES, params, stdout=log_fh, stderr=log_fh)
+        suite = launch(sim_nodes(plan), params, stdout=log_fh, stderr=log_fh)
         for th in threads:
             th.start()
         driver.run()

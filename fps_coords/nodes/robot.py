@@ -34,7 +34,7 @@ import numpy as np
 from fps_msgs_py.diagnostics import Level, flags_status
 from fps_msgs_py.flags import RobotFlags
 from fps_msgs_py.joints import angles_to_joint_state, path_to_joint_trajectory
-from fps_msgs_py.topics import ROBOT_COMMANDS, ROBOT_MOVES, ROBOT_STATUS, ROBOT_TRAJECTORY, WOK_TARGETS
+from fps_msgs_py.topics import JOINT_STATES, ROBOT_COMMANDS, ROBOT_MOVES, ROBOT_STATUS, ROBOT_TRAJECTORY, WOK_TARGETS
 
 from ..errors import FPSError
 from ._ros import FPSNode, finite, header_ns, run
@@ -85,6 +85,48 @@ class RobotNode(FPSNode):
         from std_srvs.srv import Trigger
 
         self.create_service(Trigger, "~/fold", self.on_fold)
+        # where the robots are (the FPS's joint states): a restarted node plans from there
+        from fps_msgs_py.joints import JointStateDecoder
+
+        self.actual = None  # (alpha, beta) deg (N,) of the last joint state, RobotTable order
+        self._decode_joints = JointStateDecoder()
+        self.create_subscription(JOINT_STATES.msg_type, JOINT_STATES.name, self.on_joint_state, JOINT_STATES.qos)
+
+    def on_joint_state(self, msg):
+        try:
+            ids, a, b = self._decode_joints(msg)
+        except Exception as exc:  # noqa: BLE001 - a bad joint state is reported, never acted on
+            self.problem("bad_joint_states", f"ignored a joint state: {exc}")
+            return
+        if not np.array_equal(ids, self.moves.positioner_id):
+            order = {int(p): k for k, p in enumerate(ids)}
+            if set(order) != set(self.moves.positioner_id.tolist()):
+                self.problem("bad_joint_states", "a joint state does not name every robot of the wok: ignored")
+                return
+            k = np.array([order[int(p)] for p in self.moves.positioner_id])
+            a, b = a[k], b[k]
+        self.resolve("bad_joint_states")
+        self.actual = (a, b)
+
+    def adopt_actual(self, status, design):
+        """A node that has planned nothing yet (a restart) takes the robots' reported pose as its
+        start: True when they are already at ``status``' configuration (within 1 deg: the
+        blind-move error is ~0.1 deg), so no move is needed."""
+        from ..sim.fps import START_TOLERANCE_DEG
+
+        if self.move_stamp_ns or self.actual is None:
+            return False
+        a, b = self.actual
+        ta, tb = self.moves.targets(status)
+        off = np.maximum(np.abs((a - ta + 180.0) % 360.0 - 180.0), np.abs(b - tb))
+        if np.all(off <= START_TOLERANCE_DEG):
+            self.moves.alpha, self.moves.beta, self.moves.design_id = ta, tb, design
+            self.get_logger().info(f"the robots are at design {design}'s configuration already: no move")
+            return True
+        if not self.moves.folded() or np.any(off > START_TOLERANCE_DEG):
+            self.moves.alpha = np.mod(a, 360.0)
+            self.moves.beta = np.clip(b, 0.0, 180.0)
+        return False
 
     def _move_logic(self):
         from ..collision import CollisionModel
@@ -120,6 +162,8 @@ class RobotNode(FPSNode):
         if not self.param("trajectories") or design in (self.moves.design_id, self.folded_from) \
                 or t <= self.move_stamp_ns:
             return  # not a new design (or the design just folded from: its later updates move nothing)
+        if self.adopt_actual(status, design):
+            return
         try:
             plan = self.moves.unfold(status)
         except FPSError as exc:

@@ -170,7 +170,7 @@ def _move_row(rows):
 
 
 def field_moves(moves, field_id, start_ns, end_ns):
-    """The field's moves: ``unfold`` (the move to its configuration: the last one of the field
+    """The field's moves: ``unfold`` (the move to its configuration: the first one of the field
     stamped before the window's end) and ``fold`` (the first fold of the field after that), each
     a :func:`_move_row` dict with its ``stamp_ns`` and ``end_ns``, or None."""
     out = dict(unfold=None, fold=None)
@@ -179,9 +179,9 @@ def field_moves(moves, field_id, start_ns, end_ns):
         if m["field_id"] != field_id:
             continue
         row = dict(m, stamp_ns=t, end_ns=t + int(round(m["duration"] * 1e9)))
-        if m["unfold"] and t < end_ns:
-            out["unfold"], out["fold"] = row, None
-        elif not m["unfold"] and out["unfold"] is not None and out["fold"] is None and t >= out["unfold"]["stamp_ns"]:
+        if m["unfold"] and t < end_ns and out["unfold"] is None:
+            out["unfold"] = row
+        elif not m["unfold"] and out["unfold"] is not None and out["fold"] is None:
             out["fold"] = row
     return out
 
