@@ -218,12 +218,41 @@ def joint_trajectory_to_path(msg):
             raise MessageError(f"trajectory point {k} has {q.size} positions for {names.size} joints")
         rows.append(q)
     pos = np.vstack(rows)
-    from sensor_msgs.msg import JointState
-
-    # names and pairing checked once, by the JointState reader (same rules)
-    probe = JointState(name=list(msg.joint_names))
-    probe.position = array.array("d", np.arange(names.size, dtype=np.float64).tobytes())
-    ids, ia, ib = joint_state_to_angles(probe)
-    ia = np.rint(np.radians(ia)).astype(np.int64)  # column index of each alpha joint
-    ib = np.rint(np.radians(ib)).astype(np.int64)
+    ids, ia, ib = joint_index(msg.joint_names)
     return ids, t, np.degrees(pos[:, ia]), np.degrees(pos[:, ib])
+
+
+def joint_index(names):
+    """``(positioner_ids (N,) int32, alpha_index (N,), beta_index (N,))``: where each robot's alpha
+    and beta joints are in the joint-name list ``names`` (the rules and errors of
+    :func:`joint_state_to_angles`, which checks them)."""
+    names = list(names)
+    probe = JointState(name=names)
+    probe.position = array.array("d", np.arange(len(names), dtype=np.float64).tobytes())
+    ids, ia, ib = joint_state_to_angles(probe)
+    return ids, np.rint(np.radians(ia)).astype(np.int64), np.rint(np.radians(ib)).astype(np.int64)
+
+
+class JointStateDecoder:
+    """:func:`joint_state_to_angles` with the name parsing done once per joint-name list:
+    ``decoder(msg) -> (positioner_ids (N,) int32, alpha (N,) deg, beta (N,) deg)``.
+
+    A night's joint states all carry the same 1000 names; parsing them is ~90 % of the cost of a
+    decode. Names are checked (same rules, same MessageError) whenever they differ from the
+    previous message's; the positions are then picked by index."""
+
+    def __init__(self):
+        self._names = None
+        self._map = None
+
+    def __call__(self, msg):
+        names = msg.name
+        if self._names is None or len(names) != len(self._names) or list(names) != self._names:
+            self._names = self._map = None
+            self._map = joint_index(names)  # raises MessageError for bad names
+            self._names = list(names)
+        ids, ia, ib = self._map
+        pos = np.frombuffer(msg.position, dtype=np.float64) if len(msg.position) else np.empty(0)
+        if pos.size != len(names):
+            raise MessageError(f"JointState has {len(names)} names but {pos.size} positions")
+        return ids.copy(), np.degrees(pos[ia]), np.degrees(pos[ib])

@@ -543,7 +543,8 @@ MARKERS = Topic(
     qos=STREAM,
     frame_id=FRAME_WOK,
     doc="The wok live for Foxglove/RViz (fps_coords.nodes.markers): arms, fibres, targets, GFAs and fiducials "
-        "as visualization_msgs/MarkerArray in metres, stamped with each robot status.",
+        "as visualization_msgs/MarkerArray in metres, stamped with each robot status (the arms also with each "
+        "joint state: the actual angles).",
 )
 
 SIM_TRUTH = RecordTopic(

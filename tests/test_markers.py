@@ -1,5 +1,6 @@
 """/fps/markers: the MarkerArray's arm points are the library's wok positions (m) for given angles;
-stable namespaces / ids; the node publishes it live from a robot status."""
+stable namespaces / ids; the node publishes it live from a robot status, and from every joint state
+(the arms at the actual angles; a robot missing from a joint state keeps its last pose)."""
 
 import time
 
@@ -11,9 +12,12 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
 
 from fps_coords import Instrument  # noqa: E402
-from fps_coords.nodes.markers import IDS, MarkersNode, build_markers  # noqa: E402
+from fps_coords.nodes.markers import (IDS, MarkersNode, build_markers, fixed_markers, idle_status,  # noqa: E402
+                                      joint_state_markers, pose_angles, update_poses)
+from fps_coords.plot.move import JointStateDecoder  # noqa: E402
 from fps_msgs_py.flags import FiberType, RobotFlags  # noqa: E402
-from fps_msgs_py.topics import MARKERS, ROBOT_STATUS, WOK_TARGETS  # noqa: E402
+from fps_msgs_py.joints import angles_to_joint_state  # noqa: E402
+from fps_msgs_py.topics import JOINT_STATES, MARKERS, ROBOT_STATUS, WOK_TARGETS  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -111,6 +115,147 @@ def test_node_publishes_markers_live(inst):
         np.testing.assert_allclose(_xy(by["beta_arms"])[1::2, :2], g.fibre / 1000.0, atol=1e-12)
         np.testing.assert_allclose(_xy(by["targets"])[:, :2], g.fibre / 1000.0, atol=1e-12)
         assert by["targets"].type == Marker.SPHERE_LIST
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        probe.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+# --------------------------------------------------------------------------- joint states
+S_STATUS = 1_800_000_000 * 10**9
+S_JOINTS = S_STATUS + 2_500_000_000
+
+
+def _fibres_mm(inst, st, alpha, beta):
+    fib = np.array(["apogee" if f == int(FiberType.APOGEE) else "boss" for f in st["fiber_type"]])
+    x, y, _ = inst.convert(alpha, beta, from_frame="positioner", to_frame="wok", robot=st["positioner_id"], fiber=fib)
+    return np.stack([x, y], -1)
+
+
+def test_joint_state_markers_put_fibres_at_the_actual_angles(inst):
+    st = _status(inst)
+    status_arr = build_markers(inst, st, None, stamp_ns=S_STATUS)
+    fixed = fixed_markers(status_arr)
+    assert [m.ns for m in fixed] == ["targets", "gfas", "fiducials"]
+    rng = np.random.default_rng(4)
+    n = len(st["positioner_id"])
+    a, b = rng.uniform(0, 360, n), rng.uniform(0, 180, n)
+    order = rng.permutation(n)  # a joint state lists robots in any order
+    msg = angles_to_joint_state(st["positioner_id"][order], a[order], b[order], S_JOINTS)
+    ids, ja, jb = JointStateDecoder()(msg)
+    arr = joint_state_markers(inst, st, fixed, update_poses(None, ids, ja, jb), S_JOINTS)
+    by = {m.ns: m for m in arr.markers}
+    assert {ns: m.id for ns, m in by.items()} == IDS and len(arr.markers) == 6
+    for ns in ("alpha_arms", "beta_arms", "fibres"):
+        assert (by[ns].header.stamp.sec, by[ns].header.stamp.nanosec) == (1_800_000_002, 500_000_000)
+        assert by[ns].header.frame_id == "wok"
+    for m, f in zip(arr.markers[3:], fixed):  # the last status' markers, as they were
+        assert m is f and m.header.stamp.sec == 1_800_000_000 and m.header.stamp.nanosec == 0
+    want = _fibres_mm(inst, st, a, b) / 1000.0
+    np.testing.assert_allclose(_xy(by["fibres"])[:, :2], want, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(_xy(by["beta_arms"])[1::2, :2], want, atol=1e-12, rtol=0)
+    # alpha axes do not move; the beta axes are l_alpha from them along the actual alpha
+    alpha_pts = _xy(by["alpha_arms"])
+    np.testing.assert_array_equal(alpha_pts[0::2], _xy({m.ns: m for m in status_arr.markers}["alpha_arms"])[0::2])
+    np.testing.assert_allclose(np.hypot(*(alpha_pts[1::2, :2] - alpha_pts[0::2, :2]).T),
+                               inst.robots.alpha_length / 1000.0, atol=1e-12)
+    # not the commanded angles of the status
+    assert np.median(np.hypot(*(want - _fibres_mm(inst, st, st["alpha"], st["beta"]) / 1000.0).T)) > 1e-3
+    # colours are the status' (robot 5 lost its target: red)
+    c = by["alpha_arms"].colors
+    assert c[10].r > 0.8 and c[10].g < 0.3 and c[0].r == c[0].g == c[0].b
+    # a robot status after joint states draws the arms where the robots are
+    again = {m.ns: m for m in build_markers(inst, st, None, S_STATUS, poses=update_poses(None, ids, ja, jb)).markers}
+    np.testing.assert_allclose(_xy(again["fibres"])[:, :2], want, atol=1e-12, rtol=0)
+
+
+def test_robots_missing_from_a_joint_state_keep_their_last_pose(inst):
+    st = _status(inst)
+    fixed = fixed_markers(build_markers(inst, st, None, stamp_ns=S_STATUS))
+    pid = st["positioner_id"]
+    n = len(pid)
+    rng = np.random.default_rng(8)
+    a1, b1 = rng.uniform(0, 360, n), rng.uniform(0, 180, n)
+    a2, b2 = rng.uniform(0, 360, n), rng.uniform(0, 180, n)
+    first = np.arange(n) >= 5  # robots 0-4 are never reported
+    poses = update_poses(None, pid[first], a1[first], b1[first])
+    second = np.arange(n) >= 10  # robots 5-9 missing from the second state, robot 10 NaN in it
+    a2[10] = np.nan
+    poses = update_poses(poses, pid[second], a2[second], b2[second])
+    a, b, reported = pose_angles(st, poses)
+    np.testing.assert_array_equal(reported, np.arange(n) >= 5)
+    want_a = np.where(np.arange(n) < 5, st["alpha"], np.where(np.arange(n) < 10, a1, a2))
+    want_b = np.where(np.arange(n) < 5, st["beta"], np.where(np.arange(n) < 10, b1, b2))
+    want_a[10], want_b[10] = a1[10], b1[10]
+    np.testing.assert_array_equal(a, want_a)
+    np.testing.assert_array_equal(b, want_b)
+    arr = joint_state_markers(inst, st, fixed, poses, S_JOINTS)
+    fib = _xy({m.ns: m for m in arr.markers}["fibres"])[:, :2]
+    np.testing.assert_allclose(fib, _fibres_mm(inst, st, want_a, want_b) / 1000.0, atol=1e-12, rtol=0)
+    # robots of a joint state that are not in the status are not drawn; a bad joint state is refused
+    extra = update_poses(poses, [99999], [1.0], [2.0])
+    assert len(_xy({m.ns: m for m in joint_state_markers(inst, st, fixed, extra, S_JOINTS).markers}["fibres"])) == n
+    from fps_msgs_py import MessageError
+
+    with pytest.raises(MessageError):
+        update_poses(None, pid[:3], a1[:2], b1[:3])
+    # before any status: the wok's robots, parked (grey), no targets
+    idle = idle_status(inst)
+    arr = joint_state_markers(inst, idle, fixed_markers(build_markers(inst, idle, None, 0)),
+                              update_poses(None, pid, a1, b1), S_JOINTS)
+    by = {m.ns: m for m in arr.markers}
+    assert len(by) == 6 and len(by["targets"].points) == 0
+    c = by["beta_arms"].colors[0]
+    assert c.r == c.g == c.b and c.r > 0.5
+
+
+def test_node_draws_joint_states_live(inst):
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    node = MarkersNode(context=ctx)
+    probe = rclpy.create_node("markers_joint_probe", context=ctx)
+    got = []
+    try:
+        for n_ in (node, probe):
+            ex.add_node(n_)
+        probe.create_subscription(MARKERS.msg_type, MARKERS.name, got.append, MARKERS.qos)
+        pub_s = probe.create_publisher(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, ROBOT_STATUS.qos)
+        pub_j = probe.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, JOINT_STATES.qos)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and (pub_s.get_subscription_count() == 0
+                                               or pub_j.get_subscription_count() == 0
+                                               or probe.count_publishers(MARKERS.name) == 0):
+            ex.spin_once(timeout_sec=0.05)
+
+        def wait(k):
+            end = time.monotonic() + 20
+            while time.monotonic() < end and len(got) < k:
+                ex.spin_once(timeout_sec=0.05)
+            assert len(got) >= k, f"no MarkerArray {k} on /fps/markers within 20 s"
+            return {m.ns: m for m in got[k - 1].markers}
+
+        st = _status(inst)
+        pid = st["positioner_id"]
+        n = len(pid)
+        rng = np.random.default_rng(6)
+        a, b = rng.uniform(0, 360, n), rng.uniform(0, 180, n)
+        pub_j.publish(angles_to_joint_state(pid, a, b, S_STATUS - 10**9))  # before any status
+        by = wait(1)
+        idle = idle_status(inst)
+        np.testing.assert_allclose(_xy(by["fibres"])[:, :2], _fibres_mm(inst, idle, a, b) / 1000.0, atol=1e-12)
+        pub_s.publish(ROBOT_STATUS.to_msg(st, S_STATUS))
+        by = wait(2)  # the status: arms stay where the robots are
+        assert by["targets"].header.stamp.sec == 1_800_000_000
+        np.testing.assert_allclose(_xy(by["fibres"])[:, :2], _fibres_mm(inst, st, a, b) / 1000.0, atol=1e-12)
+        a2 = a + 1.0
+        pub_j.publish(angles_to_joint_state(pid[1:], a2[1:], b[1:], S_JOINTS))  # robot 0 missing
+        by = wait(3)
+        assert (by["beta_arms"].header.stamp.sec, by["beta_arms"].header.stamp.nanosec) == (1_800_000_002, 500_000_000)
+        assert by["gfas"].header.stamp.sec == 1_800_000_000
+        a2[0] = a[0]
+        np.testing.assert_allclose(_xy(by["fibres"])[:, :2], _fibres_mm(inst, st, a2, b) / 1000.0, atol=1e-12)
     finally:
         ex.shutdown()
         node.destroy_node()

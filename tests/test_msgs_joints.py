@@ -113,3 +113,54 @@ class TestBadInput:
     def test_shape_mismatch(self):
         with pytest.raises(MessageError, match="shape"):
             angles_to_joint_state([1, 2], [0, 0], [0], 0)
+
+
+# --------------------------------------------------------------------------- trajectories
+def test_trajectory_round_trip_radians_and_times():
+    from fps_msgs_py.joints import joint_trajectory_to_path, path_to_joint_trajectory
+
+    rng = np.random.default_rng(4)
+    ids = np.array([17, 3, 250])
+    t = np.array([0.0, 0.25, 0.5, 31.25])
+    a = rng.uniform(0, 360, (4, 3))
+    b = rng.uniform(0, 180, (4, 3))
+    msg = path_to_joint_trajectory(ids, t, a, b, 1_797_219_000_123_456_789)
+    assert list(msg.joint_names) == ["17_alpha", "17_beta", "3_alpha", "3_beta", "250_alpha", "250_beta"]
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_797_219_000, 123_456_789)
+    assert msg.points[3].time_from_start.sec == 31 and msg.points[3].time_from_start.nanosec == 250_000_000
+    assert msg.points[1].positions[2] == pytest.approx(np.radians(a[1, 1]), abs=0)  # robot 3's alpha, radians
+    got_ids, got_t, got_a, got_b = joint_trajectory_to_path(msg)
+    assert got_ids.tolist() == [17, 3, 250] and np.array_equal(got_t, t)
+    assert np.allclose(got_a, a, rtol=0, atol=1e-12) and np.allclose(got_b, b, rtol=0, atol=1e-12)
+    # joints in another order read back the same
+    perm = [4, 5, 0, 1, 2, 3]
+    msg.joint_names = [msg.joint_names[k] for k in perm]
+    for p in msg.points:
+        q = list(p.positions)
+        p.positions = [q[k] for k in perm]
+    ids2, _, a2, _ = joint_trajectory_to_path(msg)
+    assert ids2.tolist() == [250, 17, 3] and np.allclose(a2, a[:, [2, 0, 1]], rtol=0, atol=1e-12)
+
+
+def test_trajectory_errors_name_the_problem():
+    from fps_msgs_py.joints import joint_trajectory_to_path, path_to_joint_trajectory
+
+    ok = dict(positioner_ids=[1, 2], time_s=[0.0, 1.0], alpha=np.zeros((2, 2)), beta=np.zeros((2, 2)), stamp=5)
+    with pytest.raises(MessageError, match="start at 0 and increase strictly"):
+        path_to_joint_trajectory(**{**ok, "time_s": [0.0, 0.0]})
+    with pytest.raises(MessageError, match=r"must both have shape \(2, 2\)"):
+        path_to_joint_trajectory(**{**ok, "alpha": np.zeros((3, 2))})
+    with pytest.raises(MessageError, match="finite"):
+        path_to_joint_trajectory(**{**ok, "beta": np.array([[0.0, np.nan], [0.0, 0.0]])})
+    msg = path_to_joint_trajectory(**ok)
+    msg.points[1].positions = [0.0, 0.0, 0.0]
+    with pytest.raises(MessageError, match="trajectory point 1 has 3 positions for 4 joints"):
+        joint_trajectory_to_path(msg)
+    msg = path_to_joint_trajectory(**ok)
+    msg.joint_names = ["1_alpha", "1_beta", "2_alpha", "2_gamma"]
+    with pytest.raises(MessageError, match="2_gamma"):
+        joint_trajectory_to_path(msg)
+    msg = path_to_joint_trajectory(**ok)
+    msg.points = []
+    with pytest.raises(MessageError, match="no points"):
+        joint_trajectory_to_path(msg)

@@ -3,10 +3,17 @@
     fps-plot wok --design config/examples/apo_example.yaml [--time 2026-12-14T04:00:00] -o wok.png
     fps-plot wok --log night.mcap [--time 2026-12-14T04:00:00 | --field 1001] -o wok.svg
     fps-plot night night.mcap [--field 1001] -o night.png
+    fps-plot move --log night.mcap --field 1001 [--fold] [-o move.png] [--gif move.gif] [--frames 8]
     fps-report night.mcap [-o night.html]
 
+``move`` draws the unfold (``--fold``: the fold) of a field from /fps/robot/trajectory,
+/fps/robot/moves and /fps/robot/joint_states (fps_coords.plot.move): a strip of ``--frames`` wok
+panels (``-o``, .png / .svg; default move.png unless only ``--gif`` is given) and/or an animated
+GIF (``--gif``; .mp4 only with ffmpeg). It prints the files written, one a line.
+
 Exit status: 0 written; 2 bad input: a log without the topics the picture needs (the message names
-them and lists what the log has), an unreadable log or design, a bad time or output name.
+them and lists what the log has), an unreadable log or design, a bad time or output name, a field
+without that move (the message lists the log's moves).
 """
 
 import argparse
@@ -62,6 +69,46 @@ def _cmd_night(opts):
     return opts.output
 
 
+def _cmd_move(opts):
+    from .move import check_animation_path, describe_moves, draw_move, read_moves, select_move, write_gif
+    from .wok import save
+
+    if opts.frames < 1 or opts.frames > 48:
+        raise _Usage(f"move: --frames must be 1 to 48, got {opts.frames}")
+    output = opts.output if opts.output is not None or opts.gif is not None else "move.png"
+    if output is not None:
+        _out(output)
+    if opts.gif is not None:
+        from ..errors import FPSError
+
+        try:
+            check_animation_path(opts.gif)  # before the log is read
+        except FPSError as exc:
+            raise _Usage(f"move: {exc}") from None
+    unfold = not opts.fold
+    moves = read_moves(opts.log, field_id=opts.field, unfold=unfold)
+    pick = select_move(moves, opts.field, unfold)
+    if pick is None:
+        every = read_moves(opts.log, joint_states=False)
+        kind = "unfold" if unfold else "fold"
+        other = [m for m in every if m.field_id == opts.field]
+        hint = f" (it has a {other[0].kind}: {'drop' if opts.fold else 'add'} --fold)" if other else ""
+        raise _Usage(f"move: field {opts.field} has no {kind} in {opts.log}{hint}; the log's moves: "
+                     f"{describe_moves(every)}")
+    move, n, index = pick
+    from ..instrument import Instrument
+
+    inst = Instrument(move.site)
+    written = []
+    if output is not None:
+        save(draw_move(move, inst, frames=opts.frames, dpi=opts.dpi, n_moves=n, index=index), output, dpi=opts.dpi)
+        written.append(output)
+    if opts.gif is not None:
+        write_gif(move, opts.gif, inst, n_moves=n, index=index)
+        written.append(opts.gif)
+    return "\n".join(written)
+
+
 def _cmd_report(opts):
     from .report import write_report
 
@@ -92,6 +139,15 @@ def _parser():
     n.add_argument("-o", "--output", required=True, help="file.png or file.svg")
     n.add_argument("--dpi", type=int, default=100)
     n.set_defaults(run=_cmd_night)
+    m = sub.add_parser("move", help="a field's robot move of a log: frame strip and / or animated GIF")
+    m.add_argument("--log", required=True, help="MCAP log with /fps/robot/trajectory (and /fps/robot/moves)")
+    m.add_argument("--field", type=int, required=True, help="field id of the move")
+    m.add_argument("--fold", action="store_true", help="the fold after the field (default: the unfold to it)")
+    m.add_argument("-o", "--output", help="frame strip file.png or file.svg (default move.png, none with only --gif)")
+    m.add_argument("--gif", help="animated file.gif of the move (.mp4 needs ffmpeg)")
+    m.add_argument("--frames", type=int, default=8, help="panels of the frame strip (default 8)")
+    m.add_argument("--dpi", type=int, default=100)
+    m.set_defaults(run=_cmd_move)
     r = sub.add_parser("report", help="one self-contained HTML page of a night's log")
     _report_args(r)
     return p
