@@ -215,3 +215,44 @@ def test_ctrl_c_stops_cleanly(tmp_path):
     with LogReader(out) as r:
         assert r.has_summary and r.damage is None
         assert sum(1 for _ in r.messages(topics=["/fps/robot/status"])) >= 100
+
+
+def test_a_broken_robot_is_never_moved_and_is_reported(tmp_path):
+    """A plan's broken robot: the robot node keeps it out of the moving set (STUCK in the move
+    record, a WARN naming it), the positioners never move it, and the log still audits clean and
+    compares to zero."""
+    import yaml
+
+    from fps_coords.instrument import Instrument
+    from fps_coords.paths import FOLD_ALPHA, FOLD_BETA, PathStatus
+    from fps_msgs_py.topics import DIAGNOSTICS
+
+    broken = int(Instrument("APO").robots.positioner_id[100])
+    with open(SHORT, encoding="utf-8") as fh:
+        doc = yaml.safe_load(fh)
+    doc["fields"] = doc["fields"][:1]
+    doc["fields"][0]["n_exposures"] = 1
+    doc["robots"] = {"broken": [broken]}
+    plan = tmp_path / "broken.yaml"
+    plan.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    res = run_night(str(plan), output=str(tmp_path / "night.mcap"), log=lambda *_: None)
+    assert_night_exited_cleanly(res)
+    got = _moves_of(res["output"])
+    assert len(got["traj"]) == 2  # the unfold and the fold
+    for t, ((ids, _, a, b), _) in got["traj"].items():
+        r = int(np.flatnonzero(ids == broken)[0])
+        assert np.allclose(a[:, r], FOLD_ALPHA, rtol=0, atol=1e-9) and np.allclose(b[:, r], FOLD_BETA, rtol=0, atol=1e-9)
+        assert got["moves"][t]["status"][r] == PathStatus.STUCK
+    for t, ids, a, b in got["joints"]:
+        r = int(np.flatnonzero(ids == broken)[0])
+        assert abs(a[r] - FOLD_ALPHA) < 1e-9 and abs(b[r] - FOLD_BETA) < 1e-9, t
+    f = res["summary"]["fields"][0]
+    assert f["move_stuck"] == 1 and f["move_moved"]
+    said = []
+    with LogReader(res["output"]) as r:
+        for _, _, _, msg in r.messages(topics=[DIAGNOSTICS.name]):
+            said += [s.message for s in msg.status if s.name == "robot: move_robots"]
+    assert any(f"{broken}: stuck (broken: never moved)" in m for m in said), said[:3]
+    assert audit(res["output"]).ok
+    cmp = compare_offline(res["output"])
+    assert cmp.ok and cmp.max_deg == 0.0, cmp.lines()
