@@ -256,3 +256,29 @@ def test_a_broken_robot_is_never_moved_and_is_reported(tmp_path):
     assert audit(res["output"]).ok
     cmp = compare_offline(res["output"])
     assert cmp.ok and cmp.max_deg == 0.0, cmp.lines()
+
+
+def test_move_figures_agree_in_summary_report_and_move_plot(runs):
+    """One log, three readers: the fps-night summary (from the log), the report's table and
+    fps-plot move's reader give the same per-field move figures."""
+    from fps_coords.plot.logdata import read_night
+    from fps_coords.plot.move import read_moves
+    from fps_coords.plot.report import figure_rows
+
+    res = runs[0]
+    rows = {r["field"]: r for r in figure_rows(read_night(res["output"], snapshots=False))}
+    moves = read_moves(res["output"], joint_states=False)
+    fields = [f for f in res["summary"]["fields"] if not f["skipped"]]
+    assert len(fields) == 2 and all(f["move_moved"] for f in fields)
+    for f in fields:
+        r = rows[str(f["field_id"])]
+        unfold = [m for m in moves if m.field_id == f["field_id"] and m.unfold]
+        fold = [m for m in moves if m.field_id == f["field_id"] and not m.unfold]
+        assert len(unfold) == len(fold) == 1
+        assert r["move_s"] == f"{unfold[0].duration:.2f} / {fold[0].duration:.2f}"
+        assert f["move_unfold_s"] == unfold[0].duration and f["move_fold_s"] == fold[0].duration
+        assert r["move_robots"] == (f"{int((unfold[0].status == 0).sum())} / {int((unfold[0].status == 2).sum())} / "
+                                    f"{int((unfold[0].status == 3).sum())} / {int((unfold[0].status == 4).sum())}")
+        assert r["clearance_mm"] == f"{min(unfold[0].min_clearance, fold[0].min_clearance):.3f}"
+        line = next(ln for ln in res["lines"] if ln.split()[:2] == [f["name"], str(f["field_id"])] and "." in ln.split()[2])
+        assert float(line.split()[2]) == pytest.approx(unfold[0].duration, abs=5e-3)
