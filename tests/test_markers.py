@@ -2,6 +2,7 @@
 stable namespaces / ids; the node publishes it live from a robot status, and from every joint state
 (the arms at the actual angles; a robot missing from a joint state keeps its last pose)."""
 
+import contextlib
 import time
 
 import numpy as np
@@ -74,17 +75,30 @@ def test_arm_points_are_library_positions_in_metres(inst):
     assert len(_xy(by["gfas"])) == 6 * 4 * 2 and len(_xy(by["fiducials"])) == len(inst.fiducials.xy)
 
 
-def test_node_publishes_markers_live(inst):
+@contextlib.contextmanager
+def live_markers(probe_name):
+    """A markers node and a probe node (own context) on one executor; the probe collects every
+    /fps/markers array in ``got``. Yields (node, probe, executor, got); everything is torn down."""
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     node = MarkersNode(context=ctx)
-    probe = rclpy.create_node("markers_probe", context=ctx)
+    probe = rclpy.create_node(probe_name, context=ctx)
     got = []
     try:
         for n_ in (node, probe):
             ex.add_node(n_)
         probe.create_subscription(MARKERS.msg_type, MARKERS.name, got.append, MARKERS.qos)
+        yield node, probe, ex, got
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        probe.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_node_publishes_markers_live(inst):
+    with live_markers("markers_probe") as (node, probe, ex, got):
         pub_s = probe.create_publisher(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, ROBOT_STATUS.qos)
         pub_w = probe.create_publisher(WOK_TARGETS.msg_type, WOK_TARGETS.name, WOK_TARGETS.qos)
         st = _status(inst)
@@ -115,11 +129,6 @@ def test_node_publishes_markers_live(inst):
         np.testing.assert_allclose(_xy(by["beta_arms"])[1::2, :2], g.fibre / 1000.0, atol=1e-12)
         np.testing.assert_allclose(_xy(by["targets"])[:, :2], g.fibre / 1000.0, atol=1e-12)
         assert by["targets"].type == Marker.SPHERE_LIST
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        probe.destroy_node()
-        rclpy.try_shutdown(context=ctx)
 
 
 # --------------------------------------------------------------------------- joint states
@@ -211,16 +220,7 @@ def test_robots_missing_from_a_joint_state_keep_their_last_pose(inst):
 
 
 def test_node_draws_joint_states_live(inst):
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    node = MarkersNode(context=ctx)
-    probe = rclpy.create_node("markers_joint_probe", context=ctx)
-    got = []
-    try:
-        for n_ in (node, probe):
-            ex.add_node(n_)
-        probe.create_subscription(MARKERS.msg_type, MARKERS.name, got.append, MARKERS.qos)
+    with live_markers("markers_joint_probe") as (node, probe, ex, got):
         pub_s = probe.create_publisher(ROBOT_STATUS.msg_type, ROBOT_STATUS.name, ROBOT_STATUS.qos)
         pub_j = probe.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, JOINT_STATES.qos)
         deadline = time.monotonic() + 20
@@ -256,8 +256,3 @@ def test_node_draws_joint_states_live(inst):
         assert by["gfas"].header.stamp.sec == 1_800_000_000
         a2[0] = a[0]
         np.testing.assert_allclose(_xy(by["fibres"])[:, :2], _fibres_mm(inst, st, a2, b) / 1000.0, atol=1e-12)
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        probe.destroy_node()
-        rclpy.try_shutdown(context=ctx)
