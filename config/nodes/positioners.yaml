@@ -2,7 +2,7 @@
 # angles on /fps/robot/joint_states (rate_hz of sim time while moving) and the true fibre
 # positions on /fps/sim/fibres. blind_error_um: fibre RMS of the blind-move error (um); seed:
 # its seed; broken_ids: robots that never move (0 = none; give the robot node the same list);
-# fold_alpha/fold_beta: where the robots start (deg).
+# fold_alpha/fold_beta: where the robots start (deg); rest_rate_hz: joint-state rate when still.
 /**:
   ros__parameters:
     site: APO
@@ -12,3 +12,4 @@
     rate_hz: 10.0
     fold_alpha: 10.0
     fold_beta: 170.0
+    rest_rate_hz: 1.0

@@ -3,7 +3,9 @@
 
 Parameters: ``site``; ``seed`` and ``blind_error_um`` (fibre RMS of the blind-move error, um;
 default 50, as SDSS-V's blind moves); ``broken_ids`` (robots that never move; 0 = none: give the
-robot node the same list); ``rate_hz`` (joint-state rate in sim time, default 10);
+robot node the same list); ``rate_hz`` (joint-state rate in sim time while moving, default 10);
+``rest_rate_hz`` (while still, default 1: the angles do not change, and a paced night at 60x
+would otherwise send 600 full states a wall second);
 ``fold_alpha`` / ``fold_beta`` (deg, where the robots start: the folded lattice, 10 / 170).
 
 Subscribes ROBOT_TRAJECTORY: each trajectory is checked (every robot of the wok named, starts
@@ -11,7 +13,8 @@ where the robots are, moves no broken robot, collision-free along the executed m
 bound of :func:`fps_coords.paths.verify_path`) and executed from its stamp, or refused -- never
 executed -- with an ERROR diagnostic naming why. Publishes JOINT_STATES: the actual angles on
 the ``rate_hz`` grid of sim time, every tick while a move runs (a clock that jumps over a move is
-caught up tick by tick, stamps in order) and the last tick of each clock step when still; and
+caught up tick by tick, stamps in order), and when still the newest tick of the ``rest_rate_hz``
+grid each clock step that passes one; and
 SIM_FIBRES, the true angles and fibre positions, when a move starts (stamp: the trajectory's,
 ``moving`` 1) and when it ends (stamp: its end), and once at start-up.
 """
@@ -36,7 +39,8 @@ class PositionersNode(FPSNode):
         self.declare("blind_error_um", 50.0, non_negative, "blind-move error at the fibre, um RMS")
         self.declare("broken_ids", [0], lambda v: all(isinstance(x, int) and x >= 0 for x in v),
                      "positioner ids of robots that never move (0 = none)", read_only=True)
-        self.declare("rate_hz", 10.0, lambda v: positive(v) and v <= 100, "joint-state rate, Hz of sim time")
+        self.declare("rate_hz", 10.0, lambda v: positive(v) and v <= 100, "joint-state rate while moving, Hz of sim time")
+        self.declare("rest_rate_hz", 1.0, lambda v: positive(v) and v <= 100, "joint-state rate while still, Hz of sim time")
         self.declare("fold_alpha", 10.0, lambda v: finite(v) and 0 <= v < 360, "start alpha (fold), deg", read_only=True)
         self.declare("fold_beta", 170.0, lambda v: finite(v) and 0 <= v <= 180, "start beta (fold), deg", read_only=True)
         from ..sim.fps import SimulatedFPS
@@ -99,13 +103,16 @@ class PositionersNode(FPSNode):
         ticks = fps.ticks(self.last_tick_ns, now, rate)
         if not len(ticks) and (end is None or end > now):
             return
-        if end is None:
-            ticks = ticks[-1:]  # at rest: the latest tick of this clock step
+        if end is None:  # at rest: the newest tick of the rest grid, if this clock step passed one
+            rest = fps.ticks(self.last_tick_ns, now, self.param("rest_rate_hz"))
+            ticks = rest[-1:]
+            if not len(ticks):
+                return
         else:
             # a move: every tick before its end, the end itself once the clock has passed it, then
             # (at rest) the latest tick
             moving = ticks[ticks < end]
-            rest = ticks[ticks > end]
+            rest = fps.ticks(end, now, self.param("rest_rate_hz"))
             ticks = np.concatenate([moving, [end] if end <= now else [], rest[-1:]]).astype(np.int64)
         for t in ticks:
             end_before = fps.end_ns()

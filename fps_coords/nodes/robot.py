@@ -85,28 +85,43 @@ class RobotNode(FPSNode):
         from std_srvs.srv import Trigger
 
         self.create_service(Trigger, "~/fold", self.on_fold)
-        # where the robots are (the FPS's joint states): a restarted node plans from there
+        # where the robots are (the FPS's joint states): a restarted node plans from there. Only the
+        # newest matters and it is rarely read: keep-last-1, raw bytes, decoded when needed (a paced
+        # night at 60x sends ~600 a second, which decoding each would not keep up with).
+        from rclpy.qos import HistoryPolicy, QoSProfile
+
         from fps_msgs_py.joints import JointStateDecoder
 
-        self.actual = None  # (alpha, beta) deg (N,) of the last joint state, RobotTable order
+        self._joints_raw = None
         self._decode_joints = JointStateDecoder()
-        self.create_subscription(JOINT_STATES.msg_type, JOINT_STATES.name, self.on_joint_state, JOINT_STATES.qos)
+        newest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=JOINT_STATES.qos.reliability,
+                            durability=JOINT_STATES.qos.durability)
+        self.create_subscription(JOINT_STATES.msg_type, JOINT_STATES.name, self.on_joint_state, newest, raw=True)
 
-    def on_joint_state(self, msg):
+    def on_joint_state(self, raw):
+        self._joints_raw = raw
+
+    @property
+    def actual(self):
+        """(alpha, beta) deg (N,) of the newest joint state, RobotTable order (None: none yet or bad)."""
+        if self._joints_raw is None:
+            return None
+        from rclpy.serialization import deserialize_message
+
         try:
-            ids, a, b = self._decode_joints(msg)
+            ids, a, b = self._decode_joints(deserialize_message(self._joints_raw, JOINT_STATES.msg_type))
         except Exception as exc:  # noqa: BLE001 - a bad joint state is reported, never acted on
             self.problem("bad_joint_states", f"ignored a joint state: {exc}")
-            return
+            return None
         if not np.array_equal(ids, self.moves.positioner_id):
             order = {int(p): k for k, p in enumerate(ids)}
             if set(order) != set(self.moves.positioner_id.tolist()):
                 self.problem("bad_joint_states", "a joint state does not name every robot of the wok: ignored")
-                return
+                return None
             k = np.array([order[int(p)] for p in self.moves.positioner_id])
             a, b = a[k], b[k]
         self.resolve("bad_joint_states")
-        self.actual = (a, b)
+        return a, b
 
     def adopt_actual(self, status, design):
         """A node that has planned nothing yet (a restart) takes the robots' reported pose as its
@@ -114,9 +129,10 @@ class RobotNode(FPSNode):
         blind-move error is ~0.1 deg), so no move is needed."""
         from ..sim.fps import START_TOLERANCE_DEG
 
-        if self.move_stamp_ns or self.actual is None:
+        actual = None if self.move_stamp_ns else self.actual
+        if actual is None:
             return False
-        a, b = self.actual
+        a, b = actual
         ta, tb = self.moves.targets(status)
         off = np.maximum(np.abs((a - ta + 180.0) % 360.0 - 180.0), np.abs(b - tb))
         if np.all(off <= START_TOLERANCE_DEG):
