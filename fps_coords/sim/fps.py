@@ -15,6 +15,7 @@ passes linearly (in time) from the previous move's to this one's, so the motion 
 import numpy as np
 
 from ..collision import CollisionModel
+from .._arrays import as_float
 from ..errors import InputError
 from ..instrument import Instrument
 from ..paths import FOLD_ALPHA, FOLD_BETA, element_name, verify_path
@@ -165,17 +166,29 @@ class SimulatedFPS:
         if self.blind_error_um == 0:
             return np.zeros((2, n))
         rng = np.random.default_rng([self.seed, stamp_ns & 0x7FFF_FFFF_FFFF_FFFF])
-        z = rng.standard_normal((2, n))
-        eps = 1e-3  # deg: numerical Jacobian of the fibre position
-        conv = lambda a, b: self.inst.convert(a, b, from_frame="positioner", to_frame="wok",  # noqa: E731
-                                              robot=self.positioner_id)[:2]
-        x0, y0 = conv(alpha, beta)
-        xa, ya = conv(alpha + eps, beta)
-        xb, yb = conv(alpha, beta + eps)
-        ja = np.hypot(xa - x0, ya - y0) / eps  # mm per deg
-        jb = np.hypot(xb - x0, yb - y0) / eps
-        # E|dxy|^2 ~ s^2 (ja^2 + jb^2) for independent unit normals scaled by s (deg)
-        s = (self.blind_error_um * 1e-3) / np.sqrt(ja * ja + jb * jb)
-        e = z * s
+        e = angle_errors(self.inst, self.positioner_id, alpha, beta, self.blind_error_um, rng, fiber="boss")
         e[:, ~moved] = 0.0
         return e
+
+
+def angle_errors(instrument, positioner_id, alpha, beta, rms_um, rng, *, fiber="metrology"):
+    """(2, N) deg: random (alpha, beta) errors whose ``fiber`` position error is ``rms_um`` 2-D
+    RMS (a scalar or one per robot), scaled per robot by its Jacobian at the pose (alpha, beta)
+    (SimulatedFPS draws its blind-move errors with it, at the BOSS fibre)."""
+    alpha, beta = as_float("alpha", alpha), as_float("beta", beta)
+    rms_um = np.broadcast_to(as_float("rms_um", rms_um), alpha.shape)
+    if not np.all(np.isfinite(rms_um) & (rms_um >= 0)):
+        raise InputError(f"rms_um must be finite and >= 0, got {rms_um!r}")
+    eps = 1e-3  # deg
+
+    def xy(a, b):
+        x, y, _ = instrument.convert(a, b, from_frame="positioner", to_frame="wok", robot=positioner_id, fiber=fiber)
+        return x, y
+
+    x0, y0 = xy(alpha, beta)
+    xa, ya = xy(alpha + eps, beta)
+    xb, yb = xy(alpha, beta - eps)  # inward: a pose at beta = 180 stays in range
+    ja, jb = np.hypot(xa - x0, ya - y0) / eps, np.hypot(xb - x0, yb - y0) / eps
+    s = rms_um * 1e-3 / np.sqrt(ja * ja + jb * jb)
+    return rng.standard_normal((2, len(alpha))) * s
+
