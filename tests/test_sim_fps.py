@@ -185,3 +185,28 @@ def test_ticks_are_the_10_hz_grid(inst):
     fps = SimulatedFPS(inst)
     t = fps.ticks(T0 + 50_000_000, T0 + NS)
     assert t[0] == T0 + 100_000_000 and t[-1] == T0 + NS and len(t) == 10 and np.all(np.diff(t) == 100_000_000)
+
+
+def test_a_small_correction_move_lands_with_the_correction_error(inst, model, unfold):
+    """After the blind move, a correction of tens of um (the fibre moves < 1 mm) lands with
+    correction_error_um (2.5 um RMS), not another 50 um."""
+    moves, plan = unfold
+    ids = moves.positioner_id
+    fps = SimulatedFPS(inst, model=model, seed=3)
+    assert fps.execute(T0, ids, plan.time, plan.alpha, plan.beta) == (True, "")
+    end = T0 + int(round(plan.duration * NS))
+    a, b = fps.angles_at(end)
+    moved = (np.abs(plan.alpha[-1] - plan.alpha[0]) + np.abs(plan.beta[-1] - plan.beta[0])) > 0
+    # the correction: command the targets again from where the robots are (gain 1, perfect measurement)
+    ca = np.where(moved, plan.alpha[-1] + (plan.alpha[-1] - a), plan.alpha[-1])
+    cb = np.clip(np.where(moved, plan.beta[-1] + (plan.beta[-1] - b), plan.beta[-1]), 0, 180)
+    t = np.array([0.0, 1.0])
+    ok, why = fps.execute(end + NS, ids, t, np.stack([plan.alpha[-1], ca]), np.stack([plan.beta[-1], cb]))
+    assert ok, why
+    a2, b2 = fps.angles_at(end + 3 * NS)
+    x, y = fibre_xy(inst, a2, b2)
+    xc, yc = fibre_xy(inst, ca, cb)
+    d = np.hypot(x - xc, y - yc)[moved] * 1e3
+    assert 2.0 < np.sqrt(np.mean(d ** 2)) < 3.0  # the correction move's own error, 2.5 um RMS
+    with pytest.raises(InputError, match="correction_error_um"):
+        SimulatedFPS(inst, correction_error_um=float("nan"))

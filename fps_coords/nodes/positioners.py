@@ -2,7 +2,8 @@
 (:class:`fps_coords.sim.fps.SimulatedFPS`).
 
 Parameters: ``site``; ``seed`` and ``blind_error_um`` (fibre RMS of the blind-move error, um;
-default 50, as SDSS-V's blind moves); ``broken_ids`` (robots that never move; 0 = none: give the
+default 50, as SDSS-V's blind moves); ``correction_error_um`` (a small move's, fibre moved < 1 mm:
+default 2.5); ``broken_ids`` (robots that never move; 0 = none: give the
 robot node the same list); ``rate_hz`` (joint-state rate in sim time while moving, default 10);
 ``rest_rate_hz`` (while still, default 1: the angles do not change, and a paced night at 60x
 would otherwise send 600 full states a wall second);
@@ -37,6 +38,8 @@ class PositionersNode(FPSNode):
         inst = self.declare_instrument()
         self.declare("seed", 0, lambda v: isinstance(v, int) and v >= 0, "blind-move error seed")
         self.declare("blind_error_um", 50.0, non_negative, "blind-move error at the fibre, um RMS")
+        self.declare("correction_error_um", 2.5, non_negative,
+                     "error of a small (correction) move, fibre moved < 1 mm, um RMS")
         self.declare("broken_ids", [0], lambda v: all(isinstance(x, int) and x >= 0 for x in v),
                      "positioner ids of robots that never move (0 = none)", read_only=True)
         self.declare("rate_hz", 10.0, lambda v: positive(v) and v <= 100, "joint-state rate while moving, Hz of sim time")
@@ -48,7 +51,8 @@ class PositionersNode(FPSNode):
         try:
             self.fps = SimulatedFPS(inst, seed=self.param("seed"), blind_error_um=self.param("blind_error_um"),
                                     broken=self.param("broken_ids"), fold_alpha=self.param("fold_alpha"),
-                                    fold_beta=self.param("fold_beta"))
+                                    fold_beta=self.param("fold_beta"),
+                                    correction_error_um=self.param("correction_error_um"))
         except FPSError as exc:
             raise ValueError(f"positioners: {exc}") from None
         self.add_post_set_parameters_callback(self._after_set)
@@ -64,6 +68,8 @@ class PositionersNode(FPSNode):
         names = {p.name for p in params}
         if "blind_error_um" in names:
             self.fps.blind_error_um = float(self.param("blind_error_um"))
+        if "correction_error_um" in names:
+            self.fps.correction_error_um = float(self.param("correction_error_um"))
         if "seed" in names:
             self.fps.seed = int(self.param("seed"))
         if "rate_hz" in names:

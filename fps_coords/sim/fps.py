@@ -10,6 +10,10 @@ by a random (alpha, beta) error, drawn per robot and per move from a generator s
 angle errors are scaled by the robot's own Jacobian at the end pose so that the fibre's 2-D error
 is ``blind_error_um`` RMS (50 um by default, as SDSS-V's blind moves). During a move the error
 passes linearly (in time) from the previous move's to this one's, so the motion is continuous.
+A small move -- a correction after a Fibre Viewing Camera image, the fibre moved less than
+``SMALL_MOVE_MM`` -- lands with ``correction_error_um`` RMS instead (2.5 um by default): the
+blind-move error comes from the long move, and a robot corrected by tens of microns is not sent
+50 um off again.
 """
 
 import numpy as np
@@ -25,6 +29,8 @@ NS = 1_000_000_000
 START_TOLERANCE_DEG = 1.0
 #: How far (deg) a broken robot may "move" in a trajectory (rounding) before it is refused.
 BROKEN_TOLERANCE_DEG = 1e-6
+#: A move whose fibre moves less than this (mm, commanded start to end) is a small (correction) move.
+SMALL_MOVE_MM = 1.0
 
 
 class SimulatedFPS:
@@ -37,14 +43,17 @@ class SimulatedFPS:
     starts (deg). ``positioner_id`` (N,) is the robots' order (RobotTable order)."""
 
     def __init__(self, instrument, *, model=None, seed=0, blind_error_um=50.0, broken=(), fold_alpha=FOLD_ALPHA,
-                 fold_beta=FOLD_BETA):
+                 fold_beta=FOLD_BETA, correction_error_um=2.5):
         self.inst = instrument if isinstance(instrument, Instrument) else Instrument(instrument)
         self.model = model if model is not None else CollisionModel(self.inst)
         self.positioner_id = np.asarray(self.inst.robots.positioner_id, np.int64)
         n = len(self.positioner_id)
         if not (np.isfinite(blind_error_um) and blind_error_um >= 0):
             raise InputError(f"blind_error_um must be >= 0 um, got {blind_error_um!r}")
+        if not (np.isfinite(correction_error_um) and correction_error_um >= 0):
+            raise InputError(f"correction_error_um must be >= 0 um, got {correction_error_um!r}")
         self.seed, self.blind_error_um = int(seed), float(blind_error_um)
+        self.correction_error_um = float(correction_error_um)
         self._index = {int(p): k for k, p in enumerate(self.positioner_id)}
         broken = [int(b) for b in broken if int(b) != 0]
         unknown = [b for b in broken if b not in self._index]
@@ -152,7 +161,7 @@ class SimulatedFPS:
             i, j = check.colliding_pairs[0]
             return False, (f"would collide: {len(check.colliding_pairs)} pairs, first {element_name(self.model, i)} "
                            f"with {element_name(self.model, j)} at {check.times[0]:.2f} s")
-        err1 = self._blind_errors(stamp_ns, a[-1], b[-1], moved)
+        err1 = self._blind_errors(stamp_ns, a[0], b[0], a[-1], b[-1], moved)
         err1[:, ~moved] = self.err[:, ~moved]  # a robot that does not move keeps its error
         self.move = dict(start_ns=stamp_ns, end_ns=stamp_ns + int(round(t[-1] * NS)), time=t, alpha=a, beta=b,
                          err0=self.err.copy(), err1=err1)
@@ -160,15 +169,24 @@ class SimulatedFPS:
         self.executed.append((stamp_ns, float(t[-1])))
         return True, ""
 
-    def _blind_errors(self, stamp_ns, alpha, beta, moved):
-        """(2, N) deg: each moving robot's end-pose error, fibre RMS ``blind_error_um``."""
+    def _blind_errors(self, stamp_ns, alpha0, beta0, alpha, beta, moved):
+        """(2, N) deg: each moving robot's end-pose error: fibre RMS ``blind_error_um``, or
+        ``correction_error_um`` for a robot whose fibre moves less than SMALL_MOVE_MM."""
         n = len(alpha)
-        if self.blind_error_um == 0:
-            return np.zeros((2, n))
         rng = np.random.default_rng([self.seed, stamp_ns & 0x7FFF_FFFF_FFFF_FFFF])
-        e = angle_errors(self.inst, self.positioner_id, alpha, beta, self.blind_error_um, rng, fiber="boss")
+        x0, y0 = self._xy(alpha0, beta0)
+        x1, y1 = self._xy(alpha, beta)
+        small = np.hypot(x1 - x0, y1 - y0) < SMALL_MOVE_MM
+        rms = np.where(small, self.correction_error_um, self.blind_error_um)
+        if not rms.any():
+            return np.zeros((2, n))
+        e = angle_errors(self.inst, self.positioner_id, alpha, beta, rms, rng, fiber="boss")
         e[:, ~moved] = 0.0
         return e
+
+    def _xy(self, alpha, beta):
+        x, y, _ = self.inst.convert(alpha, beta, from_frame="positioner", to_frame="wok", robot=self.positioner_id)
+        return x, y
 
 
 def angle_errors(instrument, positioner_id, alpha, beta, rms_um, rng, *, fiber="metrology"):
