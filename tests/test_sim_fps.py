@@ -210,3 +210,12 @@ def test_a_small_correction_move_lands_with_the_correction_error(inst, model, un
     assert 2.0 < np.sqrt(np.mean(d ** 2)) < 3.0  # the correction move's own error, 2.5 um RMS
     with pytest.raises(InputError, match="correction_error_um"):
         SimulatedFPS(inst, correction_error_um=float("nan"))
+
+
+def test_the_fold_record_says_every_robot_reaches_the_fold(model, configuration):
+    moves = MoveLogic(model)
+    plan = moves.unfold(configuration)
+    assert (plan.status == PathStatus.DEADLOCKED).any() or (plan.status == PathStatus.LEFT_FOLDED).any()
+    fold = moves.fold()
+    assert np.all(fold.status == PathStatus.REACHED) and np.all(fold.reason == "")
+    assert np.allclose(fold.alpha[-1], FOLD_ALPHA) and np.allclose(fold.beta[-1], FOLD_BETA)

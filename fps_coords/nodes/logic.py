@@ -852,6 +852,14 @@ class MoveLogic:
         if plan is None:
             plan = plan_fold(self.model, self.alpha, self.beta, fold_alpha=self.fold_alpha, fold_beta=self.fold_beta,
                              broken=self.broken or None)
+        else:  # the unfold's statuses say what it did; in its reverse every robot but a stuck one reaches the fold
+            import dataclasses
+
+            from ..paths import PathStatus
+
+            stuck = np.asarray(plan.status) == PathStatus.STUCK
+            plan = dataclasses.replace(plan, status=np.where(stuck, PathStatus.STUCK, PathStatus.REACHED).astype(np.int8),
+                                       reason=np.where(stuck, plan.reason, ""))
         if plan.clean:
             self.alpha, self.beta = plan.alpha[-1].copy(), plan.beta[-1].copy()
             self.last = None
