@@ -17,7 +17,7 @@ from fps_coords.log.compare import compare, compare_offline  # noqa: E402
 from fps_coords.log.reader import LogReader  # noqa: E402
 from fps_coords.log.writer import LogWriter  # noqa: E402
 from fps_coords.times import jd_to_unix_ns, utc_jd  # noqa: E402
-from fps_msgs_py.topics import ROBOT_COMMANDS  # noqa: E402
+from fps_msgs_py.topics import BORESIGHT, ROBOT_COMMANDS, WOK_TARGETS  # noqa: E402
 from launch_scripts.launch_suite import child_environment, launch  # noqa: E402
 
 EXAMPLE = __import__("fps_coords.nodes.design", fromlist=["default_design_file"]).default_design_file()
@@ -32,11 +32,18 @@ def night(tmp_path_factory):
     sim = {"use_sim_time": True}
     suite = launch(["design", "pointing", "field", "robot"], dict(design=sim, pointing={**sim, "rate_hz": 5.0},
                                                                 field=sim, robot=sim))
+    codes = {}
     try:
         probe.spin_until(lambda: len(probe.msgs[ROBOT_COMMANDS.name]) >= 8, 60, "8 robot commands from the suite")
         wait_count(path, 30, 30, "recorded messages")
+        # no new updates, then every wok table answered before the rest stops: a node still busy
+        # under load at shutdown would otherwise leave the log's last updates without a command
+        codes["pointing"] = suite.stop("pointing")
+        designed = lambda: sum(int(BORESIGHT.from_msg(m)[0]["design_id"]) >= 0 for m in probe.msgs[BORESIGHT.name])  # noqa: E731
+        probe.spin_until(lambda: len(probe.msgs[ROBOT_COMMANDS.name]) >= len(probe.msgs[WOK_TARGETS.name]) >= designed(),
+                         30, "a wok table for every boresight of the design and a robot command for each")
     finally:
-        codes = suite.shutdown()
+        codes.update(suite.shutdown())
         code, err = stop(rec)
         probe.close()
     assert code == 0 and all(c == 0 for c in codes.values()), (codes, err)

@@ -9,8 +9,10 @@
     max_input_age_s: 5.0
     watchdog_s: 10.0
     # Moves (issue 13): plan and publish the collision-free move to each new design's first
-    # configuration on /fps/robot/trajectory; the folded lattice (deg); robots that never move.
-    trajectories: true
+    # configuration on /fps/robot/trajectory (off by default: the planning, 0.4-3 s, runs in the
+    # wok-target callback and would hold up a free-running suite's commands; fps-night turns it on
+    # with the positioners, in lockstep); the folded lattice (deg); robots that never move.
+    trajectories: false
     fold_alpha: 10.0
     fold_beta: 170.0
     broken_ids: [0]

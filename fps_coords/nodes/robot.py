@@ -11,7 +11,9 @@ frame). Their defaults are the library's (fps_coords.collision.COLLISION_DEFAULT
 the robots (51.8 / 56.5, which 36 outer robots per wok can reach; the chip edge, 13.824 / 13.824,
 no robot can reach).
 
-Moves (issue 13): ``trajectories`` (default true): on the first clean configuration of a new
+Moves (issue 13): ``trajectories`` (default false; fps-night turns it on, with the simulated
+positioners, in lockstep: the planning, 0.4-3 s, runs in this callback and would hold up a
+free-running suite's commands meanwhile): on the first clean configuration of a new
 design the node plans the collision-free move of every robot from where they are (the fold at
 start, alpha ``fold_alpha`` / beta ``fold_beta``, default 10 / 170 deg) to that configuration
 (:class:`fps_coords.nodes.logic.MoveLogic`, :func:`fps_coords.paths.plan_paths`) and publishes
@@ -60,7 +62,8 @@ class RobotNode(FPSNode):
                      "GFA collision edge, mm from chip centre")
         self.declare("gfa_half_length", D["gfa_half_length"], lambda v: finite(v) and v > 0,
                      "GFA collision edge half length, mm")
-        self.declare("trajectories", True, lambda v: isinstance(v, bool), "plan and publish the move to each new design")
+        self.declare("trajectories", False, lambda v: isinstance(v, bool),
+                     "plan and publish the move to each new design (on where an FPS executes them: fps-night)")
         self.declare("fold_alpha", 10.0, lambda v: finite(v) and 0 <= v < 360, "alpha of the folded lattice, deg", read_only=True)
         self.declare("fold_beta", 170.0, lambda v: finite(v) and 0 <= v <= 180, "beta of the folded lattice, deg", read_only=True)
         self.declare("broken_ids", [0], lambda v: all(isinstance(x, int) and x >= 0 for x in v),
