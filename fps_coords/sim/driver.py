@@ -134,6 +134,18 @@ class NightDriver:
                 last = now
             self.executor.spin_once(timeout_sec=0.01)
 
+    def wait(self, predicate, timeout, what, failed, republish=True):
+        """:meth:`spin_until`, but a timeout logs ``failed`` and returns False instead of raising
+        (a Ctrl-C still raises NightInterrupted)."""
+        try:
+            self.spin_until(predicate, timeout, what, republish=republish)
+            return True
+        except NightInterrupted:
+            raise
+        except FPSError:
+            self.log(failed)
+            return False
+
     def set_clock(self, t_ns):
         self.now_ns = int(t_ns)
         self.clock_pub.publish(Clock(clock=ns_to_stamp(self.now_ns)))
@@ -262,11 +274,9 @@ class NightDriver:
                 self.set_design(s.design_file)
                 # The slew update lies outside the window. The field node may get this boresight before the
                 # new design's field message and wait for the next one (the window's first tick) instead.
-                try:
-                    self.spin_until(lambda: self.complete(t, fid), 5.0, f"field {s.field.name} to reach the robots")
+                if self.wait(lambda: self.complete(t, fid), 5.0, f"field {s.field.name} to reach the robots",
+                             f"night: slew update of field {s.field.name} incomplete; continuing"):
                     self._maybe_move(t, fid)
-                except FPSError:
-                    self.log(f"night: slew update of field {s.field.name} incomplete; continuing")
             last_ok = time.monotonic()
             start = s.start_ns
             if self.now_ns >= start:  # the moves overran the window's start
@@ -299,13 +309,9 @@ class NightDriver:
         before = self.now_ns
         self.set_clock(t_ns)
         if t_ns // p > before // p:
-            try:
-                self.spin_until(lambda: self.complete(t_ns, field_id), min(self.gap_s, self.timeout),
-                                f"the update at {iso(t_ns)[11:19]} during a robot move")
-            except NightInterrupted:
-                raise
-            except FPSError:
-                self.log(f"night: the update at {iso(t_ns)[11:19]} during a robot move is incomplete; continuing")
+            self.wait(lambda: self.complete(t_ns, field_id), min(self.gap_s, self.timeout),
+                      f"the update at {iso(t_ns)[11:19]} during a robot move",
+                      f"night: the update at {iso(t_ns)[11:19]} during a robot move is incomplete; continuing")
 
     def _maybe_move(self, t, field_id):
         """After update ``t`` is complete: the first configuration of a design the robots were not
@@ -325,52 +331,50 @@ class NightDriver:
         arrive. No move (moves off, or the robot node published none) costs nothing."""
         if not self.moves_on:
             return None
-        try:
-            self.spin_until(lambda: stamp in self.moves, wait_s, f"the robot move stamped {stamp}")
-        except NightInterrupted:
-            raise
-        except FPSError:
-            self.log(f"night: no robot move stamped {iso(stamp)[11:19]} for field {field_id} "
-                     f"({'unfold' if unfold else 'fold'}): the robots stay where they are")
+        if not self.wait(lambda: stamp in self.moves, wait_s, f"the robot move stamped {stamp}",
+                         f"night: no robot move stamped {iso(stamp)[11:19]} for field {field_id} "
+                         f"({'unfold' if unfold else 'fold'}): the robots stay where they are"):
             return None
-        duration = self.moves[stamp][1]
-        end = stamp + int(round(duration * 1e9))
-        try:  # the positioners took it (their fibres at the move's start): the clock may run over it
-            self.spin_until(lambda: stamp in self.arrivals, wait_s, f"the positioners to take the move stamped {stamp}")
-        except NightInterrupted:
-            raise
-        except FPSError:
-            self.log(f"night: the positioners did not take the move stamped {iso(stamp)[11:19]} (refused?)")
+        end = self.move_end(stamp)
+        # the positioners took it (their fibres at the move's start): the clock may run over it
+        if not self.wait(lambda: stamp in self.arrivals, wait_s, f"the positioners to take the move stamped {stamp}",
+                         f"night: the positioners did not take the move stamped {iso(stamp)[11:19]} (refused?)"):
             return None
         self.advance(max(end, self.now_ns), field_id)
-        try:
-            self.spin_until(lambda: end in self.arrivals, wait_s, f"the robots to arrive at {iso(end)[11:19]}")
-        except NightInterrupted:
-            raise
-        except FPSError:
-            self.log(f"night: the positioners did not report the end of the move stamped {iso(stamp)[11:19]}")
+        self.wait(lambda: end in self.arrivals, wait_s, f"the robots to arrive at {iso(end)[11:19]}",
+                  f"night: the positioners did not report the end of the move stamped {iso(stamp)[11:19]}")
         return end
+
+    def move_end(self, stamp):
+        """End (ns) of the robot move stamped ``stamp``."""
+        return stamp + int(round(self.moves[stamp][1] * 1e9))
+
+    def request_fold(self, republish=True):
+        """Ask the robot node to fold the robots now. Returns the stamp of the fold trajectory, or
+        None: folded already, refused, or no service (said in the log)."""
+        if not self.fold_client.wait_for_service(timeout_sec=self.timeout):
+            self.log("night: the robot node's fold service is not available: the robots are not folded")
+            return None
+        known = set(self.moves)
+        fut = self.fold_client.call_async(self._trigger())
+        self.spin_until(fut.done, self.timeout, "the robot node to fold", republish=republish)
+        res = fut.result()
+        if not res.success:
+            self.log(f"night: fold refused: {res.message}")
+            return None
+        if res.message.startswith("already folded"):
+            return None
+        self.spin_until(lambda: set(self.moves) - known, 30.0, "the fold trajectory", republish=republish)
+        return max(set(self.moves) - known)
 
     def _fold(self, field_id):
         """Fold the robots after a field (the robot node's ``fold`` service) and execute the fold."""
         if not self.moves_on:
             return
-        if not self.fold_client.wait_for_service(timeout_sec=self.timeout):
-            self.log("night: the robot node's fold service is not available: the robots are not folded")
-            return
-        known = set(self.moves)
-        fut = self.fold_client.call_async(self._trigger())
-        self.spin_until(fut.done, self.timeout, "the robot node to fold")
-        res = fut.result()
-        if not res.success:
-            self.log(f"night: fold refused: {res.message}")
-            return
-        if res.message.startswith("already folded"):
-            return
-        self.spin_until(lambda: set(self.moves) - known, 30.0, "the fold trajectory")
-        stamp = max(set(self.moves) - known)
-        self._execute_move(stamp, field_id, unfold=False)
-        self.moved_design = None
+        stamp = self.request_fold()
+        if stamp is not None:
+            self._execute_move(stamp, field_id, unfold=False)
+            self.moved_design = None
 
     @staticmethod
     def _trigger():
@@ -416,18 +420,13 @@ class NightDriver:
                 self._check_stop()
                 tick()
                 self.executor.spin_once(timeout_sec=0.005)
-            if self.moves_on:  # fold, and let the clock run until the robots are folded
-                known = set(self.moves)
-                fut = self.fold_client.call_async(self._trigger())
-                self.spin_until(fut.done, self.timeout, "the robot node to fold", republish=False)
-                if fut.result().success and not fut.result().message.startswith("already folded"):
-                    self.spin_until(lambda: set(self.moves) - known, 30.0, "the fold trajectory", republish=False)
-                    stamp = max(set(self.moves) - known)
-                    end = stamp + int(round(self.moves[stamp][1] * 1e9))
-                    while end not in self.arrivals:
-                        self._check_stop()
-                        tick()
-                        self.executor.spin_once(timeout_sec=0.005)
+            stamp = self.request_fold(republish=False) if self.moves_on else None
+            if stamp is not None:  # let the clock run until the robots are folded
+                end = self.move_end(stamp)
+                while end not in self.arrivals:
+                    self._check_stop()
+                    tick()
+                    self.executor.spin_once(timeout_sec=0.005)
             progress and progress(s, time.monotonic() - w0)
 
     def close(self):
