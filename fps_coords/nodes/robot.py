@@ -142,9 +142,8 @@ class RobotNode(FPSNode):
             self.moves.alpha, self.moves.beta, self.moves.design_id = ta, tb, design
             self.get_logger().info(f"the robots are at design {design}'s configuration already: no move")
             return True
-        if not self.moves.folded() or np.any(off > START_TOLERANCE_DEG):
-            self.moves.alpha = np.mod(a, 360.0)
-            self.moves.beta = np.clip(b, 0.0, 180.0)
+        self.moves.alpha = np.mod(a, 360.0)  # not there: the move starts where the robots are
+        self.moves.beta = np.clip(b, 0.0, 180.0)
         return False
 
     def _move_logic(self):
