@@ -265,6 +265,15 @@ def test_deliberate_restart_and_stop_are_not_unexpected_exits():
         probe.close()
 
 
+def wait_for_line(path, suite, name, line, timeout=30.0):
+    """Until the node log at ``path`` has ``line``; fails if process ``name`` of ``suite`` exits first."""
+    deadline = time.monotonic() + timeout
+    while line not in path.read_text() and time.monotonic() < deadline:
+        assert suite.processes[name].poll() is None, path.read_text()
+        time.sleep(0.05)
+    assert line in path.read_text(), f"the probe node did not start in {timeout:g} s"
+
+
 _HANGING_NODE = r'''
 import sys, time
 from rclpy.node import Node
@@ -287,11 +296,7 @@ def test_a_node_that_will_not_stop_dumps_its_stacks_before_the_sigkill(tmp_path)
     with open(path, "w", encoding="utf-8") as log:
         suite = Suite({"stuck": [sys.executable, "-c", _HANGING_NODE]}, stdout=log, stderr=log,
                       term_after=1.0, kill_after=1.0)
-        deadline = time.monotonic() + 30.0
-        while "stuck probe up" not in path.read_text() and time.monotonic() < deadline:
-            assert suite.processes["stuck"].poll() is None, path.read_text()
-            time.sleep(0.05)
-        assert "stuck probe up" in path.read_text(), "the probe node did not start in 30 s"
+        wait_for_line(path, suite, "stuck", "stuck probe up")
         codes = suite.shutdown()
     text = path.read_text()
     assert codes == {"stuck": -signal.SIGKILL}, (codes, text)
@@ -334,11 +339,7 @@ def test_a_middleware_teardown_that_hangs_is_bounded_and_said(tmp_path, hold_gil
     with open(path, "w", encoding="utf-8") as log:
         node = f"HOLD_GIL = {hold_gil}\n" + _MIDDLEWARE_STUCK_NODE
         suite = Suite({"probe": [sys.executable, "-c", node]}, stdout=log, stderr=log)
-        deadline = time.monotonic() + 30.0
-        while "teardown probe up" not in path.read_text() and time.monotonic() < deadline:
-            assert suite.processes["probe"].poll() is None, path.read_text()
-            time.sleep(0.05)
-        assert "teardown probe up" in path.read_text(), "the probe node did not start in 30 s"
+        wait_for_line(path, suite, "probe", "teardown probe up")
         t0 = time.monotonic()
         codes = suite.shutdown()
         took = time.monotonic() - t0
