@@ -188,8 +188,9 @@ def test_ticks_are_the_10_hz_grid(inst):
 
 
 def test_a_small_correction_move_lands_with_the_correction_error(inst, model, unfold):
-    """After the blind move, a correction of tens of um (the fibre moves < 1 mm) lands with
-    correction_error_um (2.5 um RMS), not another 50 um."""
+    """After the blind move, a correction of tens of um (the fibre moves < 1 mm) moves the robot by
+    the commanded change from where it really is: a perfect correction lands within
+    correction_error_um (2.5 um RMS) of the target, not another 50 um off."""
     moves, plan = unfold
     ids = moves.positioner_id
     fps = SimulatedFPS(inst, model=model, seed=3)
@@ -205,9 +206,14 @@ def test_a_small_correction_move_lands_with_the_correction_error(inst, model, un
     assert ok, why
     a2, b2 = fps.angles_at(end + 3 * NS)
     x, y = fibre_xy(inst, a2, b2)
-    xc, yc = fibre_xy(inst, ca, cb)
-    d = np.hypot(x - xc, y - yc)[moved] * 1e3
+    xt, yt = fibre_xy(inst, plan.alpha[-1], plan.beta[-1])
+    x0, y0 = fibre_xy(inst, a, b)
+    blind = np.hypot(x0 - xt, y0 - yt)[moved] * 1e3
+    assert 40 < np.sqrt(np.mean(blind ** 2)) < 60  # the blind move's 50 um RMS
+    d = np.hypot(x - xt, y - yt)[moved] * 1e3
     assert 2.0 < np.sqrt(np.mean(d ** 2)) < 3.0  # the correction move's own error, 2.5 um RMS
+    xc, yc = fibre_xy(inst, ca, cb)  # the commanded pose itself is the blind error away
+    assert np.sqrt(np.mean((np.hypot(x - xc, y - yc)[moved] * 1e3) ** 2)) > 40
     with pytest.raises(InputError, match="correction_error_um"):
         SimulatedFPS(inst, correction_error_um=float("nan"))
 

@@ -11,9 +11,10 @@ angle errors are scaled by the robot's own Jacobian at the end pose so that the 
 is ``blind_error_um`` RMS (50 um by default, as SDSS-V's blind moves). During a move the error
 passes linearly (in time) from the previous move's to this one's, so the motion is continuous.
 A small move -- a correction after a Fibre Viewing Camera image, the fibre moved less than
-``SMALL_MOVE_MM`` -- lands with ``correction_error_um`` RMS instead (2.5 um by default): the
-blind-move error comes from the long move, and a robot corrected by tens of microns is not sent
-50 um off again.
+``SMALL_MOVE_MM`` -- keeps the robot's error and adds a fresh ``correction_error_um`` RMS (2.5 um
+by default): the robot moves by the commanded change from where it really is, so a correction
+computed from a measurement of that error removes it (the blind error is the long move's; a
+robot corrected by tens of microns is not sent 50 um off again).
 """
 
 import numpy as np
@@ -170,17 +171,18 @@ class SimulatedFPS:
         return True, ""
 
     def _blind_errors(self, stamp_ns, alpha0, beta0, alpha, beta, moved):
-        """(2, N) deg: each moving robot's end-pose error: fibre RMS ``blind_error_um``, or
-        ``correction_error_um`` for a robot whose fibre moves less than SMALL_MOVE_MM."""
+        """(2, N) deg: each moving robot's end-pose error: a fresh one of fibre RMS
+        ``blind_error_um``, or for a robot whose fibre moves less than SMALL_MOVE_MM its error so far
+        plus a fresh one of ``correction_error_um`` (it moves by the commanded change)."""
         n = len(alpha)
         rng = np.random.default_rng([self.seed, stamp_ns & 0x7FFF_FFFF_FFFF_FFFF])
         x0, y0 = self._xy(alpha0, beta0)
         x1, y1 = self._xy(alpha, beta)
         small = np.hypot(x1 - x0, y1 - y0) < SMALL_MOVE_MM
         rms = np.where(small, self.correction_error_um, self.blind_error_um)
-        if not rms.any():
-            return np.zeros((2, n))
-        e = angle_errors(self.inst, self.positioner_id, alpha, beta, rms, rng, fiber="boss")
+        e = angle_errors(self.inst, self.positioner_id, alpha, beta, rms, rng, fiber="boss") if rms.any() \
+            else np.zeros((2, n))
+        e[:, small] += self.err[:, small]
         e[:, ~moved] = 0.0
         return e
 
