@@ -114,6 +114,7 @@ FRAME_OBSERVED = "observed"  #: topocentric observed (refracted) alt/az, hour an
 FRAME_FOCAL = "focal"  #: telescope focal plane (mm).
 FRAME_WOK = "wok"  #: wok frame (mm), fixed to the plate holding the robots and GFAs.
 FRAME_TANGENT = "tangent"  #: tangent plane of one robot or GFA (mm).
+FRAME_FVC = "fvc"  #: Fibre Viewing Camera detector (pixels).
 #: Header frame of guider record sets: each row is in the frame ``gfa<gfa_id>`` of its own camera.
 FRAME_GFA_ROWS = "gfa"
 GFA_IDS = (1, 2, 3, 4, 5, 6)
@@ -138,6 +139,8 @@ JD_UTC = "d"  # Julian Date, UTC (POSIX days, see fps_msgs_py.stamps)
 MAG = "mag"
 ADU = "adu"
 SECONDS = "s"
+UM = "um"  # micrometres: small offsets (FVC measurements)
+MM_PER_PIX = "mm/pix"
 ONE = "1"  # dimensionless ratio
 NONE = ""  # ids, codes, counts and flags
 
@@ -412,7 +415,8 @@ ROBOT_MOVES_SCHEMA = RecordSchema(
         Column("positioner_id", "i4", NONE, "positioner (robot) id"),
         Column("status", "u1", NONE, "fps_coords.paths.PathStatus: 0 reached, 1 folded (unassigned), "
                "2 deadlocked (left folded), 3 left folded (other reason), 4 stuck / broken"),
-        Column("unfold", "u1", NONE, "1: the move to the configuration; 0: the fold after it"),
+        Column("unfold", "u1", NONE, "kind of move (MOVE_FOLD, MOVE_UNFOLD, MOVE_CORRECTION): 1 the move to the "
+               "configuration; 0 the fold after it; 2 an FVC correction of the configuration"),
         Column("target_alpha", "f8", DEG, "requested end alpha of the move"),
         Column("target_beta", "f8", DEG, "requested end beta of the move"),
         Column("duration", "f8", SECONDS, "duration of the whole move (same on every row)"),
@@ -424,6 +428,102 @@ ROBOT_MOVES_SCHEMA = RecordSchema(
                "the configuration moved to or folded from"),
     ),
     doc="One robot of a planned move: what the move does with it (the trajectory carries the angles).",
+)
+
+#: ROBOT_MOVES ``unfold`` values: the kind of move.
+MOVE_FOLD, MOVE_UNFOLD, MOVE_CORRECTION = 0, 1, 2
+
+#: FVC_FIT ``action`` values: what the loop does after this image.
+FVC_DONE, FVC_CORRECT, FVC_GAVE_UP, FVC_FAILED = 0, 1, 2, 3
+
+_FVC_LINEAGE = (
+    _FIELD_ID,
+    _DESIGN_ID,
+    Column("config_stamp_ns", "i8", NONE, "lineage: stamp (Unix ns) of the configuration (robot status) imaged"),
+    Column("move_stamp_ns", "i8", NONE, "lineage: stamp (Unix ns) of the move whose end was imaged"),
+    Column("iteration", "i4", NONE, "image of this configuration: 0 after the blind move, k after the k-th correction"),
+)
+
+FVC_CENTROIDS_SCHEMA = RecordSchema(
+    columns=(
+        Column("x_pix", "f8", PIX, "centroid column on the FVC detector"),
+        Column("y_pix", "f8", PIX, "centroid row on the FVC detector"),
+        Column("flux", "f8", ADU, "integrated flux of the spot"),
+    ) + _FVC_LINEAGE,
+    doc="One FVC image's spots (back-lit fiducials and metrology fibres, and whatever else shines); the "
+        "detector does not know which is which.",
+)
+
+FVC_MEASURED_SCHEMA = RecordSchema(
+    columns=(
+        _POSITIONER_ID,
+        Column("expected_x", "f8", MM, "wok x of the metrology fibre at the configuration's angles"),
+        Column("expected_y", "f8", MM, "wok y of the metrology fibre at the configuration's angles"),
+        Column("measured_x", "f8", MM, "measured wok x of the metrology fibre (turbulence removed); NaN: dark "
+               "or ambiguous"),
+        Column("measured_y", "f8", MM, "measured wok y of the metrology fibre; NaN: dark or ambiguous"),
+        Column("offset_um", "f8", UM, "measured - expected, 2-D (NaN when not measured)"),
+        Column("expected_alpha", "f8", DEG, "alpha of the configuration"),
+        Column("expected_beta", "f8", DEG, "beta of the configuration"),
+        Column("measured_alpha", "f8", DEG, "alpha from the measured position (inverse kinematics); NaN if none"),
+        Column("measured_beta", "f8", DEG, "beta from the measured position; NaN if none"),
+        Column("commanded_alpha", "f8", DEG, "alpha the robot was last sent to (the move imaged)"),
+        Column("commanded_beta", "f8", DEG, "beta the robot was last sent to"),
+        Column("new_alpha", "f8", DEG, "alpha of the correction (= commanded when not corrected)"),
+        Column("new_beta", "f8", DEG, "beta of the correction (= commanded when not corrected)"),
+        Column("flags", "u4", NONE, "fps_coords.fvc.CorrectionFlag bits: 1 dark, 2 ambiguous, 4 unreachable, "
+               "8 clipped, 16 dead band, 32 excluded (no target), 64 at an angle limit"),
+        Column("assigned", "u1", NONE, "1: the robot holds a target in this configuration (counted in RMS / p90)"),
+        Column("correct", "u1", NONE, "1: the robot is to move to new_alpha / new_beta (the correction move)"),
+        Column("turbulence_x_um", "f8", UM, "turbulence removed from measured_x"),
+        Column("turbulence_y_um", "f8", UM, "turbulence removed from measured_y"),
+    ) + _FVC_LINEAGE,
+    doc="Per robot: what one FVC image measured and the correction computed from it.",
+)
+
+FVC_FIT_SCHEMA = RecordSchema(
+    columns=(
+        Column("action", "u1", NONE, "what follows this image: 0 done (p90 within the goal), 1 a correction "
+               "move, 2 gave up (max images reached), 3 the fit failed"),
+        Column("scale", "f8", MM_PER_PIX, "similarity scale, wok mm per FVC pixel"),
+        Column("rotation", "f8", DEG, "rotation of the wok axes from the pixel axes"),
+        Column("reflected", "u1", NONE, "1 if the image is mirrored"),
+        Column("translation_x", "f8", MM, "wok x of pixel (0, 0) before the ZB field"),
+        Column("translation_y", "f8", MM, "wok y of pixel (0, 0) before the ZB field"),
+    ) + tuple(Column(f"zb_{k}", "f8", MM, f"Zhao-Burge term {k} coefficient (normalised at 330 mm)")
+              for k in (0, 1, 2, 3, 4, 5, 6, 9, 20, 27, 28, 29, 30)) + (
+        Column("fiducial_rms_um", "f8", UM, "RMS residual of the fiducials in the fit"),
+        Column("n_fiducials", "i4", NONE, "fiducials in the final fit"),
+        Column("n_centroids", "i4", NONE, "spots in the image"),
+        Column("n_matched", "i4", NONE, "metrology fibres matched"),
+        Column("n_dark", "i4", NONE, "metrology fibres dark (no spot within the final tolerance)"),
+        Column("n_ambiguous", "i4", NONE, "metrology fibres ambiguous (a spot two of them claim)"),
+        Column("n_spurious", "i4", NONE, "spots near no expected position"),
+        Column("n_assigned", "i4", NONE, "robots holding a target"),
+        Column("rms_um", "f8", UM, "RMS offset of the assigned robots measured"),
+        Column("p90_um", "f8", UM, "90th percentile offset of the assigned robots measured"),
+        Column("max_um", "f8", UM, "largest offset of the assigned robots measured"),
+        Column("n_corrected", "i4", NONE, "robots the correction moves"),
+        Column("turbulence_rms_um", "f8", UM, "RMS of the turbulence field removed at the robots (0: off)"),
+        Column("compute_s", "f8", SECONDS, "wall time of fit + correction"),
+    ) + _FVC_LINEAGE,
+    doc="One FVC image's fit (similarity + ZB), its figures, and what the loop does next.",
+    single_row=True,
+)
+
+SIM_FVC_SCHEMA = RecordSchema(
+    columns=(
+        Column("kind", "u1", NONE, "0 fiducial, 1 metrology fibre, 2 spurious spot"),
+        Column("source_id", "i4", NONE, "fiducial index (kind 0), positioner id (kind 1), -1 (kind 2)"),
+        Column("x_wok", "f8", MM, "true wok x of what shone (or would have: dark ones too)"),
+        Column("y_wok", "f8", MM, "true wok y"),
+        Column("centroid", "i4", NONE, "row of /fps/fvc/centroids it made; -1: dark or off the detector"),
+        Column("turbulence_x_um", "f8", UM, "the image's true turbulence displacement at this point"),
+        Column("turbulence_y_um", "f8", UM, "the image's true turbulence displacement at this point"),
+        Column("shift_x", "f8", MM, "the image's flexure shift (same on every row)"),
+        Column("shift_y", "f8", MM, "the image's flexure shift (same on every row)"),
+    ) + _FVC_LINEAGE,
+    doc="Simulated FVC only: the truth of one image.",
 )
 
 SIM_FIBRES_SCHEMA = RecordSchema(
@@ -596,6 +696,39 @@ SIM_FIBRES = RecordTopic(
         "once at start-up. Stamp: sim time (the move's start or end).",
 )
 
+FVC_CENTROIDS = RecordTopic(
+    name="/fps/fvc/centroids",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_FVC,
+    schema=FVC_CENTROIDS_SCHEMA,
+    doc="The spots of one Fibre Viewing Camera image. Stamp: the image (the end of the move it images).",
+)
+FVC_MEASURED = RecordTopic(
+    name="/fps/fvc/measured",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_WOK,
+    schema=FVC_MEASURED_SCHEMA,
+    doc="Per robot, the FVC measurement of one image and its correction. Stamp: the image's.",
+)
+FVC_FIT = RecordTopic(
+    name="/fps/fvc/fit",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_FVC,
+    schema=FVC_FIT_SCHEMA,
+    doc="The FVC fit of one image (pixels -> wok) and the loop's decision. Stamp: the image's.",
+)
+SIM_FVC = RecordTopic(
+    name="/fps/sim/fvc",
+    msg_type=PointCloud2,
+    qos=STREAM,
+    frame_id=FRAME_WOK,
+    schema=SIM_FVC_SCHEMA,
+    doc="Simulated FVC only: what made each spot of an image, and the dark ones. Stamp: the image's.",
+)
+
 #: Every topic of the contract, by name.
 TOPICS = {
     t.name: t
@@ -618,6 +751,10 @@ TOPICS = {
         ROBOT_MOVES,
         JOINT_STATES,
         SIM_FIBRES,
+        FVC_CENTROIDS,
+        FVC_MEASURED,
+        FVC_FIT,
+        SIM_FVC,
     )
 }
 #: The PointCloud2 record topics, by name.

@@ -50,8 +50,16 @@ EXPECTED = {
     "/fps/robot/moves": ("field_id positioner_id status unfold target_alpha target_beta duration min_clearance "
                          "plan_time design_id config_stamp_ns", "LATCHED", "wok"),
     "/fps/sim/fibres": ("positioner_id alpha beta x_wok y_wok moving move_stamp_ns", "STREAM", "wok"),
+    "/fps/fvc/centroids": ("x_pix y_pix flux field_id design_id config_stamp_ns move_stamp_ns iteration",
+        "STREAM", "fvc"),
+    "/fps/fvc/measured": ("positioner_id expected_x expected_y measured_x measured_y offset_um expected_alpha expected_beta measured_alpha measured_beta commanded_alpha commanded_beta new_alpha new_beta flags assigned correct turbulence_x_um turbulence_y_um field_id design_id config_stamp_ns move_stamp_ns iteration",
+        "STREAM", "wok"),
+    "/fps/fvc/fit": ("action scale rotation reflected translation_x translation_y zb_0 zb_1 zb_2 zb_3 zb_4 zb_5 zb_6 zb_9 zb_20 zb_27 zb_28 zb_29 zb_30 fiducial_rms_um n_fiducials n_centroids n_matched n_dark n_ambiguous n_spurious n_assigned rms_um p90_um max_um n_corrected turbulence_rms_um compute_s field_id design_id config_stamp_ns move_stamp_ns iteration",
+        "STREAM", "fvc"),
+    "/fps/sim/fvc": ("kind source_id x_wok y_wok centroid turbulence_x_um turbulence_y_um shift_x shift_y field_id design_id config_stamp_ns move_stamp_ns iteration",
+        "STREAM", "wok"),
 }
-KNOWN_UNITS = {"deg", "mm", "pix", "mas", "mas/yr", "yr", "d", "s", "mag", "adu", "1", "C", ""}
+KNOWN_UNITS = {"deg", "mm", "um", "mm/pix", "pix", "mas", "mas/yr", "yr", "d", "s", "mag", "adu", "1", "C", ""}
 
 
 def sample(topic, n, seed=0):
@@ -133,7 +141,8 @@ class TestContract:
 
     def test_single_row_topics(self):
         single = {t.name for t in RECORD_TOPICS if t.schema.single_row}
-        assert single == {"/fps/design/field", "/fps/boresight", "/fps/guider/scale", "/fps/sim/truth"}
+        assert single == {"/fps/design/field", "/fps/boresight", "/fps/guider/scale", "/fps/sim/truth",
+                          "/fps/fvc/fit"}
 
     def test_gfa_frames(self):
         assert [T.gfa_frame(i) for i in T.GFA_IDS] == ["gfa1", "gfa2", "gfa3", "gfa4", "gfa5", "gfa6"]
