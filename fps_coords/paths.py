@@ -102,6 +102,7 @@ class PathStatus(enum.IntEnum):
     DEADLOCKED = 2  #: left folded: deadlocked with another robot or an obstacle after the nudges.
     LEFT_FOLDED = 3  #: left folded for another reason (target collides, executed path would collide).
     STUCK = 4  #: broken / stuck (never moved) or could not fold from the start configuration.
+    HELD = 5  #: a correction move left it where it was (the straight move would collide).
 
 
 @dataclass(frozen=True, eq=False)
@@ -1009,3 +1010,44 @@ def plan_fold(model, alpha, beta, **kwargs):
         if k in kwargs:
             raise InputError(f"plan_fold takes no {k}: it starts at the configuration given")
     return plan_paths(model, alpha, beta, **kwargs).reversed()
+
+
+def plan_correction(model, start_alpha, start_beta, target_alpha, target_beta, *, speed=SPEED, min_duration=1.0):
+    """A small move (an FVC correction): every robot straight from (``start_alpha``,
+    ``start_beta``) to (``target_alpha``, ``target_beta``) (deg, (N,) RobotTable order) at
+    ``speed`` deg/s, all arms arriving together after max(``min_duration``, largest change /
+    speed) s. The move is verified (:func:`verify_path`); robots of a pair not proven clear keep
+    their start pose (status HELD, "correction would collide with ...") and the move is
+    verified again, until it is clean or no robot moves. Returns a :class:`PathPlan`
+    (``direction`` "correction")."""
+    t0 = _time.perf_counter()
+    g = _geometry(model)
+    n = g.n
+    sa, sb = (as_float(k, v) for k, v in (("start_alpha", start_alpha), ("start_beta", start_beta)))
+    ta, tb = (as_float(k, v) for k, v in (("target_alpha", target_alpha), ("target_beta", target_beta)))
+    for k, v in (("start_alpha", sa), ("start_beta", sb), ("target_alpha", ta), ("target_beta", tb)):
+        if v.shape != (n,) or not np.all(np.isfinite(v)):
+            raise InputError(f"{k} must be {n} finite angles (deg), got shape {v.shape}")
+    speed = scalar("speed", speed, positive=True)
+    min_duration = scalar("min_duration", min_duration, positive=True)
+    status = np.full(n, PathStatus.REACHED, np.int8)
+    reason = np.full(n, "", object)
+    held = np.zeros(n, bool)
+    while True:
+        ea, eb = np.where(held, sa, ta), np.where(held, sb, tb)
+        dur = max(min_duration, float(np.max(np.maximum(np.abs(ea - sa), np.abs(eb - sb)), initial=0.0)) / speed)
+        time = np.array([0.0, dur])
+        alpha, beta = np.stack([sa, ea]), np.stack([sb, eb])
+        check = verify_path(g, time, alpha, beta)
+        moving = ~held & ((ea != sa) | (eb != sb))
+        if check.clean or not moving.any():
+            break
+        for i, j in check.colliding_pairs:
+            for r, other in ((i, j), (j, i)):
+                if r < n and moving[r]:
+                    held[r] = True
+                    status[r] = PathStatus.HELD
+                    reason[r] = f"correction would collide with {element_name(model, other)}"
+    return PathPlan(time, alpha, beta, status, reason.astype(str), np.ones(n, bool), ta.copy(), tb.copy(), dur,
+                    float(check.min_clearance), bool(check.clean), _time.perf_counter() - t0, 1, "correction",
+                    dict(held=held))

@@ -50,3 +50,20 @@ class RobotFlags(enum.IntFlag):
     UNREACHABLE = 1 << 1  #: the assigned target has no inverse-kinematics solution; parked instead.
     COLLISION_FALLBACK = 1 << 2  #: the target would collide with a neighbour; sent to a collision-free fallback.
     DISABLED = 1 << 3  #: robot disabled/offline in the calibration; it stays where it is.
+
+
+class MoveKind(enum.IntEnum):
+    """``unfold`` column of ``/fps/robot/moves``: the kind of move."""
+
+    FOLD = 0  #: the fold after a field.
+    UNFOLD = 1  #: the move to a new configuration.
+    CORRECTION = 2  #: an FVC correction of the configuration.
+
+
+class FVCAction(enum.IntEnum):
+    """``action`` of ``/fps/fvc/fit``: what the FVC loop does after an image."""
+
+    DONE = 0  #: the 90th percentile offset is within the goal: no more images.
+    CORRECT = 1  #: a correction move follows, then another image.
+    GAVE_UP = 2  #: the last image allowed (or nothing left to correct), goal not met.
+    FAILED = 3  #: the image could not be fitted.

@@ -47,6 +47,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from .errors import MessageError
+from .flags import FVCAction, MoveKind
 from .schema import Column, RecordSchema
 
 # --------------------------------------------------------------------------- QoS
@@ -414,7 +415,8 @@ ROBOT_MOVES_SCHEMA = RecordSchema(
         _FIELD_ID,
         Column("positioner_id", "i4", NONE, "positioner (robot) id"),
         Column("status", "u1", NONE, "fps_coords.paths.PathStatus: 0 reached, 1 folded (unassigned), "
-               "2 deadlocked (left folded), 3 left folded (other reason), 4 stuck / broken"),
+               "2 deadlocked (left folded), 3 left folded (other reason), 4 stuck / broken, 5 held (a correction "
+               "not made: it would collide)"),
         Column("unfold", "u1", NONE, "kind of move (MOVE_FOLD, MOVE_UNFOLD, MOVE_CORRECTION): 1 the move to the "
                "configuration; 0 the fold after it; 2 an FVC correction of the configuration"),
         Column("target_alpha", "f8", DEG, "requested end alpha of the move"),
@@ -430,11 +432,11 @@ ROBOT_MOVES_SCHEMA = RecordSchema(
     doc="One robot of a planned move: what the move does with it (the trajectory carries the angles).",
 )
 
-#: ROBOT_MOVES ``unfold`` values: the kind of move.
-MOVE_FOLD, MOVE_UNFOLD, MOVE_CORRECTION = 0, 1, 2
+#: ROBOT_MOVES ``unfold`` values: the kind of move (fps_msgs_py.flags.MoveKind).
+MOVE_FOLD, MOVE_UNFOLD, MOVE_CORRECTION = (int(k) for k in MoveKind)
 
-#: FVC_FIT ``action`` values: what the loop does after this image.
-FVC_DONE, FVC_CORRECT, FVC_GAVE_UP, FVC_FAILED = 0, 1, 2, 3
+#: FVC_FIT ``action`` values: what the loop does after this image (fps_msgs_py.flags.FVCAction).
+FVC_DONE, FVC_CORRECT, FVC_GAVE_UP, FVC_FAILED = (int(a) for a in FVCAction)
 
 _FVC_LINEAGE = (
     _FIELD_ID,

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from fps_msgs_py.flags import BoresightFlags, FiberType, RobotFlags, WokTargetFlags
+from fps_msgs_py.flags import BoresightFlags, FiberType, MoveKind, RobotFlags, WokTargetFlags
 
 from .._arrays import quiet
 from ..collision import COLLISION_DEFAULTS as _COLLISION_DEFAULTS
@@ -781,6 +781,10 @@ class Watchdog:
         return None
 
 
+#: ROBOT_MOVES ``unfold`` code of each PathPlan direction.
+MOVE_KINDS = {"unfold": int(MoveKind.UNFOLD), "fold": int(MoveKind.FOLD), "correction": int(MoveKind.CORRECTION)}
+
+
 class MoveLogic:
     """The robot node's moves: the collision-free trajectory from where the robots are to a new
     configuration, and the fold after it (:mod:`fps_coords.paths`).
@@ -865,12 +869,38 @@ class MoveLogic:
             self.last = None
         return plan
 
+    def correct(self, start_alpha, start_beta, new_alpha, new_beta, tolerance_deg=1e-6):
+        """The correction move (:func:`fps_coords.paths.plan_correction`) from the configuration to
+        (``new_alpha``, ``new_beta``) deg (N,), computed by the FVC from an image of the robots
+        commanded to (``start_alpha``, ``start_beta``): refused (InputError) unless that is where the
+        robots were last sent (within ``tolerance_deg``), or when it moves a broken robot. A clean
+        plan becomes the robots' configuration."""
+        from ..paths import plan_correction
+
+        sa, sb, na, nb = (np.asarray(v, float) for v in (start_alpha, start_beta, new_alpha, new_beta))
+        n = len(self.positioner_id)
+        if any(v.shape != (n,) for v in (sa, sb, na, nb)):
+            raise InputError(f"a correction needs {n} start and new angles (RobotTable order)")
+        off = np.maximum(np.abs(sa - self.alpha), np.abs(sb - self.beta))
+        if not np.all(off <= tolerance_deg):
+            r = int(np.argmax(off))
+            raise InputError(f"the correction was computed for robot {int(self.positioner_id[r])} at "
+                             f"({sa[r]:.4f}, {sb[r]:.4f}) deg, but it was sent to ({self.alpha[r]:.4f}, "
+                             f"{self.beta[r]:.4f}) deg: an image of another configuration")
+        brk = np.isin(self.positioner_id, self.broken) & ((na != sa) | (nb != sb))
+        if brk.any():
+            raise InputError(f"the correction moves broken robots {self.positioner_id[brk][:10].tolist()}")
+        plan = plan_correction(self.model, self.alpha, self.beta, na, nb)
+        if plan.clean:
+            self.alpha, self.beta = plan.alpha[-1].copy(), plan.beta[-1].copy()
+        return plan
+
     def records(self, plan, field_id, design_id, config_stamp_ns):
         """ROBOT_MOVES columns of ``plan``."""
         n = len(self.positioner_id)
         full = lambda v, dt: np.full(n, v, dt)  # noqa: E731
         return dict(field_id=full(field_id, np.int32), positioner_id=self.positioner_id.astype(np.int32),
-                    status=np.asarray(plan.status, np.uint8), unfold=full(plan.direction == "unfold", np.uint8),
+                    status=np.asarray(plan.status, np.uint8), unfold=full(MOVE_KINDS[plan.direction], np.uint8),
                     target_alpha=np.asarray(plan.alpha[-1], float), target_beta=np.asarray(plan.beta[-1], float),
                     duration=full(plan.duration, float), min_clearance=full(plan.min_clearance, float),
                     plan_time=full(plan.plan_time, float), design_id=full(design_id, np.int32),

@@ -31,6 +31,20 @@ def summary_topics():
             T.ROBOT_MOVES.name)
 
 
+def fvc_topics():
+    """The FVC topics a NightSummary also reads when it is fed them (the fit of each image, the
+    per-robot measurements, the simulator's truth of each image). Not in :func:`summary_topics`:
+    a night without the FVC has nobody publishing them, and the recorder's readiness wait and the
+    fault tests go over the summary topics."""
+    T = _topics()
+    return (T.FVC_FIT.name, T.FVC_MEASURED.name, T.SIM_FVC.name)
+
+
+def log_topics():
+    """Every topic :func:`log_figures` feeds its NightSummary from a log: the summary's and the FVC's."""
+    return summary_topics() + fvc_topics()
+
+
 def __getattr__(name):
     # ``TOPICS`` (summary_topics()) is computed on first access: importing this module stays ROS-free.
     if name == "TOPICS":
@@ -48,6 +62,9 @@ class NightSummary:
         self.n_commands = 0
         self.command_stamps = set()  # stamps of every robot command (gaps: updates without one)
         self.moves = {}  # trajectory stamp -> dict of one robot move (see _move_row)
+        self.fvc = {}  # FVC image stamp -> dict of its fit (see _fvc_fit_row), true_* figures added when paired
+        self._fvc_expected = {}  # image stamp -> assigned robots' (ids, expected x, y) until its truth comes
+        self._fvc_truth = {}  # image stamp -> kind-1 (ids, true x, y) until its measurement comes
 
     def add(self, topic, log_time_ns, publish_time_ns, msg):
         from fps_msgs_py.stamps import stamp_to_ns
@@ -79,6 +96,22 @@ class NightSummary:
                                                          int(row["accepted"]), float(row["scale"]))
         elif topic == T.ROBOT_MOVES.name:
             self.moves[stamp_to_ns(msg.header.stamp)] = _move_row(T.ROBOT_MOVES.from_msg(msg))
+        elif topic == T.FVC_FIT.name:
+            rows = T.FVC_FIT.from_msg(msg)
+            if len(rows):
+                s = stamp_to_ns(msg.header.stamp)
+                self.fvc[s] = dict(self.fvc.get(s, {}), **_fvc_fit_row(rows[0]))
+        elif topic == T.FVC_MEASURED.name:
+            rows = T.FVC_MEASURED.from_msg(msg)
+            a = rows["assigned"] != 0
+            self._fvc_expected[stamp_to_ns(msg.header.stamp)] = (
+                rows["positioner_id"][a], rows["expected_x"][a], rows["expected_y"][a])
+            self._fvc_pair(stamp_to_ns(msg.header.stamp))
+        elif topic == T.SIM_FVC.name:
+            rows = T.SIM_FVC.from_msg(msg)
+            k = rows["kind"] == 1
+            self._fvc_truth[stamp_to_ns(msg.header.stamp)] = (rows["source_id"][k], rows["x_wok"][k], rows["y_wok"][k])
+            self._fvc_pair(stamp_to_ns(msg.header.stamp))
         elif topic == ROBOT_COMMANDS.name:
             self.n_commands += 1
             self.command_stamps.add(stamp_to_ns(msg.header.stamp))
@@ -87,6 +120,13 @@ class NightSummary:
 
                 ids, a, b = joint_state_to_angles(msg)
                 self.commands.setdefault(stamp_to_ns(msg.header.stamp), (np.asarray(ids), np.asarray(a), np.asarray(b)))
+
+    def _fvc_pair(self, stamp):
+        """Once an image's measurement and truth are both in: its true figures, and the arrays dropped."""
+        if stamp in self._fvc_expected and stamp in self._fvc_truth:
+            ids, ex, ey = self._fvc_expected.pop(stamp)
+            off = true_offsets_um(ids, ex, ey, *self._fvc_truth.pop(stamp))
+            self.fvc.setdefault(stamp, {}).update({f"true_{k}": v for k, v in offset_figures(off).items()})
 
     def feed(self, messages):
         for m in messages:
@@ -144,7 +184,10 @@ class NightSummary:
                 scale_err_ppm_max_after=float(np.max(np.abs(e[min(len(e), 10):]))) if len(e) > 10 else float("nan"),
                 placement_um_max=max(place_um, default=float("nan")),
                 placement_um_rms=float(np.sqrt(np.mean(np.square(place_um)))) if place_um else float("nan"),
-                **{f"move_{k}": v for k, v in move_figures(mv).items()}))
+                **{f"move_{k}": v for k, v in move_figures(mv).items()},
+                **{f"fvc_{k}": v for k, v in fvc_figures(field_images(
+                    self.fvc, fid, config_stamp_ns=mv["unfold"]["config_stamp_ns"] if mv["unfold"] else None,
+                    before_ns=s.end_ns), mv).items()}))
         err = np.array(err_ppm)
         conv = converged_after(err)
         return dict(fields=fields, observed=sum(not f["skipped"] for f in fields),
@@ -152,6 +195,7 @@ class NightSummary:
                     guider_iterations=len(err), scale_error_t_ns=np.array(err_t, np.int64), scale_error_ppm=err,
                     converged_after=conv, converged_at_ns=int(err_t[conv]) if conv is not None and err_t else None,
                     no_command=sum(len(f.get("no_command_ns", ())) for f in fields),
+                    fvc_fields=sum(bool(f.get("fvc_images")) for f in fields),
                     max_error_after_convergence_ppm=float(np.max(np.abs(err[conv:]))) if conv is not None else float("nan"),
                     placement_um_max=max((f.get("placement_um_max", 0.0) for f in fields
                                           if not f["skipped"] and np.isfinite(f["placement_um_max"])), default=0.0))
