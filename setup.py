@@ -84,6 +84,8 @@ setup(
             "fps-report = fps_coords.plot.cli:report_main",
             "fps-markers-node = fps_coords.nodes.markers:main",
             "fps-positioners-node = fps_coords.nodes.positioners:main",
+            "fps-fvc-camera-node = fps_coords.nodes.fvc_camera:main",
+            "fps-fvc-node = fps_coords.nodes.fvc:main",
         ],
     },
 )

@@ -65,13 +65,18 @@ def suite_parameters(plan, slots, rate_hz=None, lockstep=True):
         positioners={**common, "site": site, "seed": int(plan.robots.seed),
                      "blind_error_um": float(plan.robots.blind_error_um),
                      "broken_ids": [int(b) for b in plan.robots.broken] or [0]},
+        fvc_camera={**common, "site": site, "seed": int(plan.fvc.seed), "turbulence_um": float(plan.fvc.turbulence_um),
+                    "dark_fraction": float(plan.fvc.dark_fraction)},
+        fvc={**common, "site": site, "max_images": int(plan.fvc.max_images),
+             "target_p90_um": float(plan.fvc.target_p90_um)},
     )
     return {k: v for k, v in out.items() if k in sim_nodes(plan)}
 
 
 def sim_nodes(plan):
-    """The simulation's nodes: SIM_NODES, and the simulated positioners when the plan moves robots."""
-    return SIM_NODES + (("positioners",) if plan.robots.moves else ())
+    """The simulation's nodes: SIM_NODES, the simulated positioners when the plan moves robots, and
+    the simulated FVC camera with the FVC node when its FVC is on."""
+    return SIM_NODES + (("positioners",) if plan.robots.moves else ()) + (("fvc_camera", "fvc") if plan.fvc.on else ())
 
 
 def recorder_command(path, metadata, site, plan_path, python=None):

@@ -47,9 +47,9 @@ def test_real_lockstep_night_is_clean_and_compares_to_zero(night):
     res = audit(night)
     assert res.ok, res.lines()
     assert res.lockstep and res.field_changes == 1 and len(res.designs) == 2
-    assert res.boresights == res.updates == res.commands == 246  # one command per update (2 x 120 + warm-up + slew + 4 at the moves' ends)
+    assert res.boresights == res.updates == res.commands == 248  # one command per update (2 x 120 + warm-up + slew + 6 at the moves' ends: 2 unfolds, 2 FVC corrections, 2 folds)
     cmp = compare_offline(night)
-    assert cmp.ok and cmp.max_deg == 0.0 and cmp.wok_um == 0.0 and cmp.n_commands == 246, cmp.lines()
+    assert cmp.ok and cmp.max_deg == 0.0 and cmp.wok_um == 0.0 and cmp.n_commands == 248, cmp.lines()
 
 
 def _violations(path, **kw):

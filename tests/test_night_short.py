@@ -52,15 +52,16 @@ def test_short_night_completes_and_is_recorded(runs):
             counts = {t.name: t.count for t in r.topics()}
         # one command per update, nothing lost (contract v2: the scale is latched with history, so no
         # row is overwritten before the recorder has it): the start-up scale row + one per exposure.
-        # 2 x 120 window updates, the warm-up and the slew update, and one update at each of the 4
-        # robot moves' ends (the clock jumps over a 31-35 s move and crosses boresight ticks).
-        assert counts["/fps/robot/commands"] == counts["/fps/field/wok_targets"] == counts["/fps/boresight"] == 246, (
+        # 2 x 120 window updates, the warm-up and the slew update, and one update at each of the 6
+        # robot moves' ends (the clock jumps over a 31-35 s move, or the 1 s FVC correction, and
+        # crosses a boresight tick).
+        assert counts["/fps/robot/commands"] == counts["/fps/field/wok_targets"] == counts["/fps/boresight"] == 248, (
             counts, node_log_lines(res, "recorder:"))
-        assert counts["/fps/guider/scale"] == 247
+        assert counts["/fps/guider/scale"] == 249
         res_audit = audit(res["output"])
         assert res_audit.ok and res_audit.field_changes == 1, res_audit.lines()
         cmp = compare_offline(res["output"])
-        assert cmp.ok and cmp.max_deg == 0.0 and cmp.n_commands == 246, cmp.lines()
+        assert cmp.ok and cmp.max_deg == 0.0 and cmp.n_commands == 248, cmp.lines()
 
 
 def test_guider_converges_and_tracks_the_drift_from_the_log(runs):
@@ -86,7 +87,7 @@ def test_rerun_commands_the_same_angles(runs):
                 f"recorder: {node_log_lines(runs[k], 'recorder:')}; driver: {runs[k]['driver_lines'][-3:]}")
 
     a = runs[0]["logged"].commands
-    assert len(a) == 246, why(0)
+    assert len(a) == 248, why(0)
     for k, other in enumerate(runs[1:], 1):
         b = other["logged"].commands
         assert sorted(a) == sorted(b), why(k)
@@ -121,18 +122,21 @@ def _moves_of(path):
 
 def test_every_field_moves_from_the_fold_and_folds_executed_and_recorded(runs):
     """Issue 13 on topics: per field the robot node publishes the unfold (stamped with the robot
-    status it moves to) and the fold; the positioners execute both (10 Hz states, the blind-move
-    error at the end); the summary's move figures are the recorded ones; reruns are identical."""
+    status it moves to), the FVC correction (issue 14) and the fold; the positioners execute them
+    (10 Hz states, the blind-move error at the unfold's end); the summary's move figures are the
+    recorded ones; reruns are identical."""
     from fps_coords.instrument import Instrument
     from fps_coords.paths import FOLD_ALPHA, FOLD_BETA
+    from fps_msgs_py.flags import MoveKind
 
     inst = Instrument("APO")
     logs = [_moves_of(res["output"]) for res in runs]
     got = logs[0]
-    assert len(got["traj"]) == 4 and sorted(got["traj"]) == sorted(got["moves"])
-    kinds = [bool(got["moves"][t]["unfold"][0]) for t in sorted(got["moves"])]
-    assert kinds == [True, False, True, False]
+    assert len(got["traj"]) == 6 and sorted(got["traj"]) == sorted(got["moves"])
+    kinds = [int(got["moves"][t]["unfold"][0]) for t in sorted(got["moves"])]
+    assert kinds == [MoveKind.UNFOLD, MoveKind.CORRECTION, MoveKind.FOLD] * 2
     s = runs[0]["summary"]
+    previous_end = None
     for k, t in enumerate(sorted(got["traj"])):
         (ids, ts, a, b), names = got["traj"][t]
         rows = got["moves"][t]
@@ -140,7 +144,8 @@ def test_every_field_moves_from_the_fold_and_folds_executed_and_recorded(runs):
         assert ts[-1] == pytest.approx(rows["duration"][0], abs=1e-9)
         end = t + int(round(ts[-1] * 1e9))
         assert t in got["fibres"] and end in got["fibres"], "the positioners took the move and reported its end"
-        if kinds[k]:  # unfold: lineage = the robot status it moves to; starts folded
+        f = s["fields"][k // 3]
+        if kinds[k] == MoveKind.UNFOLD:  # lineage = the robot status it moves to; starts folded
             assert t in got["status"] and int(rows["config_stamp_ns"][0]) == t
             st = got["status"][t]
             go = (st["flags"] == 0) & (rows["status"] == 0)
@@ -148,18 +153,24 @@ def test_every_field_moves_from_the_fold_and_folds_executed_and_recorded(runs):
             assert np.allclose(a[-1][go], st["alpha"][go], rtol=0, atol=1e-9)
             assert np.allclose(b[-1][go], st["beta"][go], rtol=0, atol=1e-9)
             assert np.allclose(a[0], FOLD_ALPHA, rtol=0, atol=1e-9) and np.allclose(b[0], FOLD_BETA, rtol=0, atol=1e-9)
-            f = s["fields"][k // 2]
             assert f["move_unfold_s"] == rows["duration"][0] and f["move_reached"] == int((rows["status"] == 0).sum())
-            assert f["move_clearance_mm"] > 0 and f["move_arrived_ns"] == end
+            assert f["move_clearance_mm"] > 0
             # the true fibres at the end: the commanded end pose plus the blind-move error (~50 um RMS)
             fb = got["fibres"][end]
             x0, y0, _ = inst.convert(a[-1], b[-1], from_frame="positioner", to_frame="wok", robot=ids)
             moved = (np.abs(a[-1] - a[0]) + np.abs(b[-1] - b[0])) > 0
             err = np.hypot(fb["x_wok"] - x0, fb["y_wok"] - y0)[moved] * 1e3
             assert 40.0 < np.sqrt(np.mean(err ** 2)) < 60.0
+        elif kinds[k] == MoveKind.CORRECTION:  # starts where the unfold ended, the same configuration
+            assert t == previous_end and int(rows["config_stamp_ns"][0]) == sorted(got["traj"])[k - 1]
+            pa, pb = got["traj"][sorted(got["traj"])[k - 1]][0][2:]
+            assert np.allclose(a[0], pa[-1], rtol=0, atol=1e-9) and np.allclose(b[0], pb[-1], rtol=0, atol=1e-9)
+            assert 0.0 < np.abs(a[-1] - a[0]).max() < 1.0 and ts[-1] == pytest.approx(1.0)
+            assert f["move_arrived_ns"] == end  # the robots are in place once corrected
         else:  # the fold ends folded, the blind-move error included
             assert np.allclose(a[-1], FOLD_ALPHA, rtol=0, atol=1e-9) and np.allclose(b[-1], FOLD_BETA, rtol=0, atol=1e-9)
-            assert s["fields"][k // 2]["move_fold_s"] == rows["duration"][0]
+            assert f["move_fold_s"] == rows["duration"][0]
+        previous_end = end
         # joint states every 0.1 s of sim time through the move, in order, ending at its end
         js = [j for j in got["joints"] if t <= j[0] <= end]
         stamps = np.array([j[0] for j in js])
@@ -174,6 +185,80 @@ def test_every_field_moves_from_the_fold_and_folds_executed_and_recorded(runs):
         ends = [t for t in got["fibres"] if t not in got["traj"]]
         for t in ends:
             assert np.array_equal(other["fibres"][t]["alpha"], got["fibres"][t]["alpha"])
+
+
+def _fvc_of(path):
+    """FVC topics of a log: {topic: {stamp: rows}}."""
+    from fps_msgs_py.stamps import stamp_to_ns
+    from fps_msgs_py.topics import FVC_CENTROIDS, FVC_FIT, FVC_MEASURED, SIM_FVC
+
+    topics = (FVC_CENTROIDS, FVC_FIT, FVC_MEASURED, SIM_FVC)
+    out = {t.name: {} for t in topics}
+    with LogReader(path) as r:
+        for topic, _, _, msg in r.messages(topics=[t.name for t in topics]):
+            rows = next(t for t in topics if t.name == topic).from_msg(msg)
+            out[topic][stamp_to_ns(msg.header.stamp)] = rows
+    return out
+
+
+def test_the_fvc_loop_corrects_every_field_on_topics(runs):
+    """Issue 14 on topics: after each unfold the simulated FVC images the fibres, the FVC node
+    measures them (blind ~50 um RMS) and asks for one correction, the robot node moves exactly the
+    angles it computed, the second image is within the goal (p90 <= 30 um) -- and against the
+    simulation's truth the corrected fibres are within 5 um RMS, p90 8 um. Lineage: the FVC's
+    expected angles are the unfold's targets, every message of an image has the image's stamp
+    (the end of the move imaged); reruns measure the same."""
+    from fps_msgs_py.flags import FVCAction, MoveKind
+
+    got = _moves_of(runs[0]["output"])
+    fvc = _fvc_of(runs[0]["output"])
+    fits, meas, truth = fvc["/fps/fvc/fit"], fvc["/fps/fvc/measured"], fvc["/fps/sim/fvc"]
+    assert sorted(fits) == sorted(meas) == sorted(truth) == sorted(fvc["/fps/fvc/centroids"]) and len(fits) == 4
+    stamps = sorted(got["moves"])
+    for field in range(2):
+        unfold, corr = stamps[3 * field], stamps[3 * field + 1]
+        u, c = got["moves"][unfold], got["moves"][corr]
+        assert int(u["unfold"][0]) == MoveKind.UNFOLD and int(c["unfold"][0]) == MoveKind.CORRECTION
+        image0 = unfold + int(round(u["duration"][0] * 1e9))
+        image1 = corr + int(round(c["duration"][0] * 1e9))
+        f0, f1 = fits[image0][0], fits[image1][0]
+        assert (f0["iteration"], f0["action"], f1["iteration"], f1["action"]) == (0, FVCAction.CORRECT, 1, FVCAction.DONE)
+        assert f0["config_stamp_ns"] == f1["config_stamp_ns"] == unfold
+        assert f0["move_stamp_ns"] == unfold and f1["move_stamp_ns"] == corr
+        m0, m1 = meas[image0], meas[image1]
+        assert np.array_equal(m0["expected_alpha"], u["target_alpha"]) and np.array_equal(m0["expected_beta"],
+                                                                                           u["target_beta"])
+        assert np.array_equal(m0["assigned"] == 1, u["status"] == 0)
+        # the correction moved is the FVC's: every robot to new_alpha / new_beta (radians on the wire)
+        (_, _, a, b), _ = got["traj"][corr]
+        assert np.allclose(a[-1], m0["new_alpha"], rtol=0, atol=1e-9) and np.allclose(b[-1], m0["new_beta"], rtol=0,
+                                                                                       atol=1e-9)
+        assert np.array_equal(m1["commanded_alpha"], c["target_alpha"])
+        assert f0["n_corrected"] == int(m0["correct"].sum()) > 0.9 * f0["n_assigned"]
+        assert 40 < f0["rms_um"] < 60 and f0["fiducial_rms_um"] < 4.0 and f0["n_fiducials"] >= 50
+        assert f1["p90_um"] <= 30 and f1["rms_um"] < 9.0  # measured: 2.5 um moves + 3 um centroid noise
+        assert 0 < f0["n_dark"] < 20  # 1 % of the fibres per image
+
+        def true_offsets(image, m):
+            tr = truth[image]
+            fib = tr[tr["kind"] == 1]
+            order = np.argsort(fib["source_id"])
+            k = order[np.searchsorted(fib["source_id"][order], m["positioner_id"])]
+            assert np.array_equal(fib["source_id"][k], m["positioner_id"])
+            sel = m["assigned"] == 1
+            return np.hypot(fib["x_wok"][k] - m["expected_x"], fib["y_wok"][k] - m["expected_y"])[sel] * 1e3
+
+        blind, after = true_offsets(image0, m0), true_offsets(image1, m1)
+        assert 40 < np.sqrt(np.mean(blind ** 2)) < 60
+        # the dark ones of the first image were not corrected: judge the robots it measured
+        seen = np.isfinite(m0["offset_um"][m0["assigned"] == 1])
+        assert np.sqrt(np.mean(after[seen] ** 2)) <= 5.0 and np.percentile(after[seen], 90) <= 8.0
+    for other in runs[1:]:
+        o = _fvc_of(other["output"])["/fps/fvc/measured"]
+        assert sorted(o) == sorted(meas)
+        for t in meas:
+            assert np.array_equal(o[t]["new_alpha"], meas[t]["new_alpha"], equal_nan=True)
+            assert np.array_equal(o[t]["offset_um"], meas[t]["offset_um"], equal_nan=True)
 
 
 def _marked(marker):
@@ -238,7 +323,7 @@ def test_a_broken_robot_is_never_moved_and_is_reported(tmp_path):
     res = run_night(str(plan), output=str(tmp_path / "night.mcap"), log=lambda *_: None)
     assert_night_exited_cleanly(res)
     got = _moves_of(res["output"])
-    assert len(got["traj"]) == 2  # the unfold and the fold
+    assert len(got["traj"]) == 3  # the unfold, the FVC correction and the fold
     for t, ((ids, _, a, b), _) in got["traj"].items():
         r = int(np.flatnonzero(ids == broken)[0])
         assert np.allclose(a[:, r], FOLD_ALPHA, rtol=0, atol=1e-9) and np.allclose(b[:, r], FOLD_BETA, rtol=0, atol=1e-9)

@@ -26,7 +26,7 @@ from ._ros import enable_stack_dumps, node_teardown
 
 NODE_CLASSES = dict(design="DesignNode", pointing="PointingNode", field="FieldNode", robot="RobotNode",
                     guider="GuiderNode", camera="CameraNode", markers="MarkersNode",
-                    positioners="PositionersNode")
+                    positioners="PositionersNode", fvc_camera="FVCCameraNode", fvc="FVCNode")
 
 
 def default_params_dir():

@@ -36,7 +36,8 @@ import numpy as np
 from fps_msgs_py.diagnostics import Level, flags_status
 from fps_msgs_py.flags import RobotFlags
 from fps_msgs_py.joints import angles_to_joint_state, path_to_joint_trajectory
-from fps_msgs_py.topics import JOINT_STATES, ROBOT_COMMANDS, ROBOT_MOVES, ROBOT_STATUS, ROBOT_TRAJECTORY, WOK_TARGETS
+from fps_msgs_py.topics import (FVC_MEASURED, JOINT_STATES, ROBOT_COMMANDS, ROBOT_MOVES, ROBOT_STATUS, ROBOT_TRAJECTORY,
+                                WOK_TARGETS)
 
 from ..errors import FPSError
 from ._ros import FPSNode, finite, header_ns, run
@@ -88,6 +89,7 @@ class RobotNode(FPSNode):
         from std_srvs.srv import Trigger
 
         self.create_service(Trigger, "~/fold", self.on_fold)
+        self.create_subscription(FVC_MEASURED.msg_type, FVC_MEASURED.name, self.on_fvc, FVC_MEASURED.queued_qos)
         # where the robots are (the FPS's joint states): a restarted node plans from there. Only the
         # newest matters and it is rarely read: keep-last-1, raw bytes, decoded when needed (a paced
         # night at 60x sends ~600 a second, which decoding each would not keep up with).
@@ -165,7 +167,7 @@ class RobotNode(FPSNode):
                                                   stamp_ns))
         self.move_stamp_ns = stamp_ns
         st = np.asarray(plan.status)
-        bad = np.flatnonzero((st == PathStatus.DEADLOCKED) | (st == PathStatus.LEFT_FOLDED) | (st == PathStatus.STUCK))
+        bad = np.flatnonzero(np.isin(st, [PathStatus.DEADLOCKED, PathStatus.LEFT_FOLDED, PathStatus.STUCK, PathStatus.HELD]))
         if len(bad):
             why = "; ".join(f"{int(self.moves.positioner_id[r])}: {PathStatus(int(st[r])).name.lower()} ({plan.reason[r]})"
                             for r in bad[:20])
@@ -194,6 +196,41 @@ class RobotNode(FPSNode):
         self.resolve("trajectory")
         self.config_stamp_ns = t
         self.publish_move(plan, t, int(status["field_id"][0]), design)
+
+    def on_fvc(self, msg):
+        """An FVC measurement with robots to correct: the correction move, if it was computed for
+        the configuration the robots were last sent to (lineage ``config_stamp_ns`` and the
+        commanded angles)."""
+        rows = self.decode(FVC_MEASURED, msg, "bad_fvc", "FVC measurement")
+        if rows is None or not len(rows) or not rows["correct"].any() or not self.param("trajectories"):
+            return
+        t = header_ns(msg)
+        config = int(rows["config_stamp_ns"][0])
+        if config != self.config_stamp_ns:
+            self.problem("correction", f"FVC correction stamped {t} ns ignored: it is of the configuration stamped "
+                                       f"{config} ns, the robots were sent to the one stamped {self.config_stamp_ns} ns",
+                         Level.ERROR, stamp_ns=t)
+            return
+        ids = np.asarray(rows["positioner_id"], np.int64)
+        if not np.array_equal(ids, self.moves.positioner_id):
+            self.problem("correction", "FVC correction ignored: its rows are not the wok's robots in RobotTable order",
+                         Level.ERROR, stamp_ns=t)
+            return
+        stamp = max(t, self.now_ns(), self.move_stamp_ns + 1)
+        try:
+            plan = self.moves.correct(rows["commanded_alpha"], rows["commanded_beta"], rows["new_alpha"],
+                                      rows["new_beta"])
+        except FPSError as exc:
+            self.problem("correction", f"FVC correction stamped {t} ns not moved: {exc}", Level.ERROR, stamp_ns=t)
+            return
+        if not plan.clean:
+            self.problem("correction", f"the FVC correction stamped {t} ns is not collision-free: NOT published",
+                         Level.ERROR, stamp_ns=t)
+            return
+        self.resolve("correction")
+        self.publish_move(plan, stamp, int(rows["field_id"][0]), int(rows["design_id"][0]))
+        self.get_logger().info(f"FVC correction {int(rows['iteration'][0])} of design {int(rows['design_id'][0])}: "
+                               f"{int(rows['correct'].sum())} robots, {plan.duration:.2f} s, stamped {stamp} ns")
 
     def on_fold(self, request, response):
         """``~/fold``: fold the robots now (node clock)."""

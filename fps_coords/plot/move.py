@@ -83,6 +83,7 @@ class Move:
     plan_time: float = float("nan")
     config_stamp_ns: int = 0
     has_record: bool = True
+    correction: bool = False  #: an FVC correction move (ROBOT_MOVES kind 2): neither unfold nor fold
 
     @property
     def end_ns(self):
@@ -90,7 +91,7 @@ class Move:
 
     @property
     def kind(self):
-        return "unfold" if self.unfold else "fold"
+        return "correction" if self.correction else "unfold" if self.unfold else "fold"
 
     def counts(self):
         """{status name: robots} for every PathStatus (and 'status unknown' when the record is missing)."""
@@ -167,14 +168,15 @@ def read_moves(path, *, field_id=None, unfold=None, joint_states=True):
             rec = records.get(s)
             if rec is not None:
                 fid, did = int(rec["field_id"][0]), int(rec["design_id"][0])
-                unf = bool(rec["unfold"][0])
+                kind = int(rec["unfold"][0])
+                unf = kind == 1
             else:
                 fid = did = -1
-                unf = None
+                unf = kind = None
             if field_id is not None and fid != int(field_id):
                 continue
-            if unfold is not None and unf is not None and unf != bool(unfold):
-                continue
+            if unfold is not None and (kind == 2 or (unf is not None and unf != bool(unfold))):
+                continue  # a correction is neither the unfold nor the fold
             ids, t, a, b = joint_trajectory_to_path(deserialize_message(trajectories[s], JointTrajectory))
             ids = ids.astype(np.int64)
             n = len(ids)
@@ -201,7 +203,7 @@ def read_moves(path, *, field_id=None, unfold=None, joint_states=True):
                     continue
             empty = (np.zeros(0, np.int64), np.zeros((0, n)), np.zeros((0, n)))
             moves.append(Move(int(s), fid, did, unf, duration, clearance, ids, status, ta, tb, t, a, b, empty,
-                              site=site, **extra))
+                              site=site, correction=kind == 2, **extra))
         if joint_states and moves and counts.get(JOINT_STATES):
             _attach_joint_states(reader, moves)
     return moves
@@ -490,5 +492,5 @@ def write_gif(move, path, instrument=None, *, times=None, fps=GIF_FPS, dpi=80, s
 
 def select_move(moves, field_id, unfold=True):
     """(move, n, index) of the first move of ``field_id`` in that direction, or None."""
-    chosen = [m for m in moves if m.field_id == int(field_id) and m.unfold == bool(unfold)]
+    chosen = [m for m in moves if m.field_id == int(field_id) and m.unfold == bool(unfold) and not m.correction]
     return (chosen[0], len(chosen), 0) if chosen else None

@@ -20,6 +20,11 @@ robots arrived (/fps/sim/fibres stamped with the move's end). After the last upd
 it calls the robot node's ``fold`` service and does the same with the fold. A window whose
 start the moves overran starts at the first tick after the robots arrived.
 
+FVC (plan ``fvc.on``, issue 14): after an unfold the simulated FVC images the robots at the move's
+end and the FVC node answers (/fps/fvc/fit stamped with the image); when it asks for a
+correction, the robot node publishes the correction move and the driver executes it like any
+other move, and waits for the next image's answer -- until the FVC node is done or gives up.
+
 A field change sets the design node's ``design_file`` parameter (the design node republishes
 its design, latched; the pointing node follows the field message at once). Every message on the
 summary topics is fed to a :class:`fps_coords.sim.summary.NightSummary` as it arrives.
@@ -34,8 +39,9 @@ from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
 
 from fps_msgs_py.stamps import ns_to_stamp, stamp_to_ns
-from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DESIGN_FIELD, GUIDER_SCALE, ROBOT_COMMANDS, ROBOT_MOVES,
-                                ROBOT_STATUS, SIM_FIBRES, SIM_TRUTH, TOPICS, WOK_TARGETS)
+from fps_msgs_py.topics import (BORESIGHT, CLOCK_TOPIC, DESIGN_FIELD, FVC_CORRECT, FVC_FIT, GUIDER_SCALE,
+                                MOVE_CORRECTION, ROBOT_COMMANDS, ROBOT_MOVES, ROBOT_STATUS, SIM_FIBRES, SIM_TRUTH, TOPICS,
+                                WOK_TARGETS)
 
 from ..errors import FPSError
 from ..nodes import NAMESPACE
@@ -76,11 +82,14 @@ class NightDriver:
         self.design_field = None
         self.now_ns = 0
         self.moves_on = bool(getattr(getattr(plan, "robots", None), "moves", False))
-        self.moves = {}  # trajectory stamp -> (unfold?, duration s, field id)
+        self.fvc_on = bool(getattr(getattr(plan, "fvc", None), "on", False))
+        self.moves = {}  # trajectory stamp -> (kind (MoveKind), duration s, field id)
+        self.fits = {}  # FVC image stamp -> action (FVCAction)
         self.arrivals = set()  # stamps of /fps/sim/fibres (start and end of each move)
         self.moved_design = None  # design the robots were last moved to (None: folded)
         self.late = {}  # field name -> s the window's start was overrun by the moves
-        self.node.create_subscription(ROBOT_MOVES.msg_type, ROBOT_MOVES.name, self._on_moves, ROBOT_MOVES.qos)
+        self.node.create_subscription(ROBOT_MOVES.msg_type, ROBOT_MOVES.name, self._on_moves, ROBOT_MOVES.queued_qos)
+        self.node.create_subscription(FVC_FIT.msg_type, FVC_FIT.name, self._on_fit, FVC_FIT.publisher_qos)
         self.node.create_subscription(SIM_FIBRES.msg_type, SIM_FIBRES.name,
                                       lambda m: self.arrivals.add(stamp_to_ns(m.header.stamp)), SIM_FIBRES.publisher_qos)
         from std_srvs.srv import Trigger
@@ -109,8 +118,12 @@ class NightDriver:
     def _on_moves(self, msg):
         rows = ROBOT_MOVES.from_msg(msg)
         if len(rows):
-            self.moves[stamp_to_ns(msg.header.stamp)] = (bool(rows["unfold"][0]), float(rows["duration"][0]),
+            self.moves[stamp_to_ns(msg.header.stamp)] = (int(rows["unfold"][0]), float(rows["duration"][0]),
                                                          int(rows["field_id"][0]))
+
+    def _on_fit(self, msg):
+        rows = FVC_FIT.from_msg(msg)
+        self.fits[stamp_to_ns(msg.header.stamp)] = int(rows["action"][0])
 
     def _on_field(self, msg):
         self.design_field = int(DESIGN_FIELD.from_msg(msg)[0]["field_id"])
@@ -204,7 +217,7 @@ class NightDriver:
     # ------------------------------------------------------------------ the night
     def wait_ready(self):
         n = self.node
-        need = N_SIM_NODES + (1 if self.moves_on else 0)
+        need = N_SIM_NODES + (1 if self.moves_on else 0) + (2 if self.fvc_on else 0)
         self.spin_until(lambda: n.count_subscribers(CLOCK_TOPIC.name) >= need
                         and n.count_publishers(ROBOT_STATUS.name) >= 1 and n.count_publishers(GUIDER_SCALE.name) >= 1
                         and n.count_publishers(WOK_TARGETS.name) >= 1 and n.count_publishers(BORESIGHT.name) >= 1
@@ -323,7 +336,32 @@ class NightDriver:
         if st is None or st[0] != field_id or st[4] == self.moved_design:
             return
         self.moved_design = st[4]
-        self._execute_move(ts, field_id, unfold=True, wait_s=10.0)
+        end = self._execute_move(ts, field_id, unfold=True, wait_s=10.0)
+        if end is not None and self.fvc_on:
+            self._fvc_loop(end, field_id)
+
+    def _fvc_loop(self, image, field_id, wait_s=30.0):
+        """After a move that ended at ``image`` (ns): wait for the FVC's answer to its image; while
+        it asks for a correction, execute the correction move and wait for the next answer."""
+        while True:
+            if not self.wait(lambda: image in self.fits, wait_s, f"the FVC fit of the image at {iso(image)[11:19]}",
+                             f"night: no FVC fit of the image at {iso(image)[11:19]} (field {field_id}): "
+                             "the robots stay as they are"):
+                return
+            if self.fits[image] != FVC_CORRECT:
+                return
+
+            def correction():
+                c = [s for s, m in self.moves.items() if s >= image and m[0] == MOVE_CORRECTION]
+                return min(c) if c else None
+
+            if not self.wait(lambda: correction() is not None, wait_s, "the FVC correction move",
+                             f"night: no correction move after the FVC image at {iso(image)[11:19]}"):
+                return
+            end = self._execute_move(correction(), field_id, unfold=False, wait_s=wait_s)
+            if end is None:
+                return
+            image = end
 
     def _execute_move(self, stamp, field_id, unfold, wait_s=30.0):
         """Wait for the move stamped ``stamp`` (the robot node plans it on the configuration's

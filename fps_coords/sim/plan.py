@@ -40,8 +40,9 @@ class PlanError(ConfigurationError):
 
 
 _TOP_KEYS = {"name", "site", "night", "boresight_rate_hz", "altitude_limit", "overhead_s", "weather", "truth",
-             "fields", "description", "robots"}
+             "fields", "description", "robots", "fvc"}
 _ROBOTS_KEYS = {"moves", "broken", "blind_error_um", "seed"}
+_FVC_KEYS = {"on", "turbulence_um", "max_images", "target_p90_um", "dark_fraction", "seed"}
 _FIELD_KEYS = {"name", "field_id", "ra", "dec", "position_angle", "start", "exposure_s", "n_exposures", "design",
                "design_seed", "fill"}
 _TRUTH_KEYS = {"seed", "initial_error_ppm", "ppm_per_c", "drift_ppm_per_hour", "rotation_deg", "offset_mm",
@@ -72,6 +73,22 @@ def _robots(path, doc, site, truth_seed):
                       blind_error_um=float(_num(path, "robots", "blind_error_um", doc.get("blind_error_um", 50.0),
                                                 0.0, 10000.0)),
                       seed=_num(path, "robots", "seed", doc.get("seed", truth_seed), 0, 2**31 - 1, integer=True))
+
+
+def _fvc(path, doc, robots, truth_seed):
+    if not isinstance(doc, dict):
+        raise PlanError(f"{path}: fvc must be a mapping, got {doc!r}")
+    _unknown(path, "fvc", doc, _FVC_KEYS)
+    on = doc.get("on", robots.moves)
+    if not isinstance(on, bool):
+        raise PlanError(f"{path}: fvc: on must be true or false, got {on!r}")
+    if on and not robots.moves:
+        raise PlanError(f"{path}: fvc: on needs robot moves (robots: moves is false)")
+    return FVCPlan(on=on, turbulence_um=float(_num(path, "fvc", "turbulence_um", doc.get("turbulence_um", 0.0), 0.0, 50.0)),
+                   max_images=_num(path, "fvc", "max_images", doc.get("max_images", 2), 1, 10, integer=True),
+                   target_p90_um=float(_num(path, "fvc", "target_p90_um", doc.get("target_p90_um", 30.0), 1.0, 1000.0)),
+                   dark_fraction=float(_num(path, "fvc", "dark_fraction", doc.get("dark_fraction", 0.01), 0.0, 1.0)),
+                   seed=_num(path, "fvc", "seed", doc.get("seed", truth_seed), 0, 2**31 - 1, integer=True))
 
 
 def iso(ns):
@@ -111,6 +128,22 @@ class RobotsPlan:
     seed: int = 0
 
 
+@dataclasses.dataclass(frozen=True)
+class FVCPlan:
+    """The plan's ``fvc`` mapping (issue 14): ``on`` (default: when the robots move) -- after every
+    unfold the simulated Fibre Viewing Camera images the fibres and the FVC node corrects them, at
+    most ``max_images`` images (default 2: one correction) or until the 90th percentile offset is
+    within ``target_p90_um`` (30); ``turbulence_um`` (dome turbulence, 2-D RMS, default 0),
+    ``dark_fraction`` (metrology fibres dark per image, 0.01), ``seed`` (default the truth's)."""
+
+    on: bool = False
+    turbulence_um: float = 0.0
+    max_images: int = 2
+    target_p90_um: float = 30.0
+    dark_fraction: float = 0.01
+    seed: int = 0
+
+
 @dataclasses.dataclass
 class Slot:
     """One field of the night: observed ``[start_ns, end_ns)`` with ``n_exposures``, or skipped
@@ -140,6 +173,7 @@ class Plan:
     truth: TruthModel
     fields: list
     robots: RobotsPlan = dataclasses.field(default_factory=RobotsPlan)
+    fvc: FVCPlan = dataclasses.field(default_factory=FVCPlan)
 
     @property
     def period_ns(self):
@@ -316,6 +350,7 @@ def load_plan(path):
         seed=_num(path, "truth", "seed", tr.get("seed", 0), 0, 2**31 - 1, integer=True))
 
     robots = _robots(path, doc.get("robots") or {}, site, truth.seed)
+    fvc = _fvc(path, doc.get("fvc") or {}, robots, truth.seed)
     if not isinstance(doc["fields"], list) or not doc["fields"]:
         raise PlanError(f"{path}: fields must be a non-empty list")
     base = os.path.dirname(os.path.abspath(path))
@@ -330,7 +365,7 @@ def load_plan(path):
         names.add(f.name)
         ids.add(f.field_id)
     plan = Plan(path, str(doc.get("name", os.path.splitext(os.path.basename(path))[0])), site, t0, t1, float(rate),
-                float(alt_lim), float(overhead), weather, truth, fields, robots)
+                float(alt_lim), float(overhead), weather, truth, fields, robots, fvc)
     for f in fields:  # a field that never rises above the limit tonight is a plan error
         ts = np.arange(t0, t1 + 1, int(_SAMPLE_S * NS))
         alts = np.array([plan.altitude(f, t) for t in ts])
