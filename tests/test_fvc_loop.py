@@ -18,78 +18,24 @@ from fps_coords.collision import COLLISION_DEFAULTS, CollisionModel  # noqa: E40
 from fps_coords.errors import InputError  # noqa: E402
 from fps_coords.fvc import CorrectionFlag  # noqa: E402
 from fps_coords.instrument import Instrument  # noqa: E402
-from fps_coords.nodes.fvcloop import FVC_CORRECT, FVC_DONE, FVC_FAILED, FVC_GAVE_UP, FVCLoop  # noqa: E402
-from fps_coords.nodes.logic import MoveLogic  # noqa: E402
+from fps_coords.nodes.fvcloop import FVC_CORRECT, FVC_DONE, FVC_FAILED, FVC_GAVE_UP  # noqa: E402
 from fps_coords.paths import PathStatus, plan_correction  # noqa: E402
-from fps_coords.sim.fps import SimulatedFPS  # noqa: E402
-from fps_coords.sim.fvc import SimulatedFVC  # noqa: E402
-
-T0 = 1_797_219_000_000_000_000
-NS = 1_000_000_000
+from fps_coords.sim.fvcrun import ConfigurationRun  # noqa: E402
 
 
-def records(moves, plan, stamp):
-    rows = moves.records(plan, 9, 5, stamp)
-    dt = np.dtype([(k, np.asarray(v).dtype) for k, v in rows.items()])
-    out = np.empty(len(rows["positioner_id"]), dt)
-    for k, v in rows.items():
-        out[k] = v
-    return out
 
-
-def metrology(inst, a, b):
-    x, y, _ = inst.convert(a, b, from_frame="positioner", to_frame="wok", robot=np.asarray(inst.robots.positioner_id),
-                           fiber="metrology")
-    return np.stack([x, y], -1)
-
-
-class Night:
-    """One configuration through the loop's pieces."""
+class Night(ConfigurationRun):
+    """One seeded design of ``site`` through the loop's pieces."""
 
     def __init__(self, site, seed, turbulence_um=0.0, dark=None):
-        self.inst = Instrument(site)
-        self.model = CollisionModel(self.inst, **COLLISION_DEFAULTS)
-        a, b, asg = design_targets(self.inst, np.random.default_rng(seed))
-        n = len(a)
-        self.status = dict(positioner_id=np.asarray(self.inst.robots.positioner_id, np.int32), alpha=a, beta=b,
-                           flags=np.where(asg, 0, 1).astype(np.uint32),
-                           catalog_id=np.where(asg, 7, -1).astype(np.int64), design_id=np.full(n, 5, np.int32),
-                           field_id=np.full(n, 9, np.int32))
-        self.moves = MoveLogic(self.model)
-        self.fps = SimulatedFPS(self.inst, model=self.model, seed=seed)
-        self.camera = SimulatedFVC(seed=seed, turbulence_um=turbulence_um)
-        self.loop = FVCLoop(self.inst, self.camera.nominal)
-        self.dark = dark
-        self.t = T0
-        plan = self.moves.unfold(self.status)
-        assert plan.clean
-        self.execute(plan)
-        self.loop.on_move(records(self.moves, plan, T0), T0)
-        self.expected = metrology(self.inst, plan.alpha[-1], plan.beta[-1])
-        self.assigned = np.asarray(plan.status) == PathStatus.REACHED
-
-    def execute(self, plan):
-        ok, why = self.fps.execute(self.t, self.moves.positioner_id, plan.time, plan.alpha, plan.beta)
-        assert ok, why
-        self.t += int(round(plan.duration * NS)) + NS
-
-    def true_offsets_um(self):
-        a, b = self.fps.angles_at(self.t)
-        return np.hypot(*(metrology(self.inst, a, b) - self.expected).T) * 1e3
+        inst = Instrument(site)
+        model = CollisionModel(inst, **COLLISION_DEFAULTS)
+        a, b, asg = design_targets(inst, np.random.default_rng(seed))
+        super().__init__(inst, model, a, b, asg, seed=seed, turbulence_um=turbulence_um, dark=dark)
 
     def image(self, k):
-        a, b = self.fps.angles_at(self.t)
-        img = self.camera.image(self.inst.fiducials.xy, metrology(self.inst, a, b), seed=k, dark=self.dark)
-        return self.loop.image(img.centroids)
-
-    def correct(self, measured):
-        stamp = self.t
-        plan = self.moves.correct(measured["commanded_alpha"], measured["commanded_beta"], measured["new_alpha"],
-                                  measured["new_beta"])
-        assert plan.clean and plan.direction == "correction"
-        self.execute(plan)
-        self.loop.on_move(records(self.moves, plan, stamp), stamp)
-        return plan
+        assert k == self.images
+        return super().image()
 
 
 def rms(v):

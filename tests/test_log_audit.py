@@ -164,3 +164,39 @@ def test_a_boresight_left_unanswered_and_the_cli(night, tmp_path):
     ok = subprocess.run([sys.executable, "-m", "fps_coords.log.cli", "audit", night], env=child_environment(),
                         capture_output=True, text=True, timeout=120)
     assert ok.returncode == 0 and ok.stdout.splitlines()[-1].startswith("OK"), ok.stdout + ok.stderr
+
+
+def test_moves_and_fvc_lineage_tampered(night, tmp_path):
+    """Issue 14: a correction move to angles other than the FVC's, an FVC measurement that expects
+    another configuration, and an FVC image without its fit: each found and named."""
+    from fps_msgs_py.flags import MoveKind
+    from fps_msgs_py.topics import FVC_FIT, FVC_MEASURED, ROBOT_MOVES
+
+    with LogReader(night) as r:
+        moves = [(stamp_to_ns(m.message.header.stamp), ROBOT_MOVES.from_msg(m.message))
+                 for m in r.messages([ROBOT_MOVES.name])]
+        images = [stamp_to_ns(m.message.header.stamp) for m in r.messages([FVC_MEASURED.name])]
+    corr = next(t for t, rows in moves if rows["unfold"][0] == MoveKind.CORRECTION)
+    design = int(next(rows for t, rows in moves if t == corr)["design_id"][0])
+
+    def edit(topic, msg, lt):
+        t = stamp_to_ns(msg.header.stamp)
+        if topic == ROBOT_MOVES.name and t == corr:
+            rows = ROBOT_MOVES.from_msg(msg).copy()
+            rows["target_alpha"][7] += 0.01  # one robot not where the FVC said
+            msg = ROBOT_MOVES.to_msg(rows, msg.header.stamp)
+        elif topic == FVC_MEASURED.name and t == images[-1]:
+            rows = FVC_MEASURED.from_msg(msg).copy()
+            rows["expected_beta"][3] -= 0.5  # expects a pose the unfold did not go to
+            msg = FVC_MEASURED.to_msg(rows, msg.header.stamp)
+        elif topic == FVC_FIT.name and t == images[0]:
+            return []
+        return [(msg, lt)]
+
+    res, what = _violations(rewrite(night, str(tmp_path / "fvc.mcap"), edit))
+    got = sorted((v.stamp_ns, v.topic, v.what) for v in res.violations)
+    assert (corr, ROBOT_MOVES.name, f"correction move not to the angles of the FVC measurement stamped {images[0]}") in got
+    assert any(t == images[-1] and "expects other angles than the unfold" in w for t, _, w in got), got
+    assert (images[0], FVC_MEASURED.name, "FVC measurement without its fit of the same stamp") in got
+    assert len(got) == 3 and all(v.design_id >= 0 for v in res.violations), got
+    assert any(v.design_id == design for v in res.violations)

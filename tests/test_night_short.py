@@ -69,7 +69,10 @@ def test_guider_converges_and_tracks_the_drift_from_the_log(runs):
     s = res["summary"]  # computed from the MCAP (run_night reads it back), not from the simulator
     err, t = s["scale_error_ppm"], s["scale_error_t_ns"]
     truth = res["plan"].truth
-    assert abs(err[0]) > 250  # starts 300 ppm off
+    # The truth starts 300 ppm off. Before the window the guider has three exposures (the warm-up
+    # update and the updates at the ends of the unfold and the FVC correction): with min_points 3
+    # it takes its first 100 ppm step there, so the window's first iteration is ~200 ppm off.
+    assert 190 < abs(err[0]) < 210
     assert s["converged_after"] is not None and s["converged_after"] <= MAX_ITERATIONS, err[:15]
     assert np.all(np.abs(err[s["converged_after"]:]) < CONVERGED_PPM)
     drift_ppm = (truth.scale(t[-1]) / truth.scale(t[s["converged_after"]]) - 1) * 1e6
@@ -358,7 +361,7 @@ def test_move_figures_agree_in_summary_report_and_move_plot(runs):
     for f in fields:
         r = rows[str(f["field_id"])]
         unfold = [m for m in moves if m.field_id == f["field_id"] and m.unfold]
-        fold = [m for m in moves if m.field_id == f["field_id"] and not m.unfold]
+        fold = [m for m in moves if m.field_id == f["field_id"] and m.kind == "fold"]
         assert len(unfold) == len(fold) == 1
         assert r["move_s"] == f"{unfold[0].duration:.2f} / {fold[0].duration:.2f}"
         assert f["move_unfold_s"] == unfold[0].duration and f["move_fold_s"] == fold[0].duration

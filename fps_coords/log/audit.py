@@ -12,6 +12,12 @@ scale: its exposure by ``exposure_ns``). :func:`audit` checks, from the log alon
 * the scale a wok table used exists in the log with that value, was stamped before the boresight,
   and (lockstep runs) is the one in force: the newest guider scale stamped before the boresight;
 * (lockstep runs) every boresight of a design is answered: wok table, status.
+* robot moves (issue 13) and the FVC loop (issue 14): an unfold moves to the robot status of its
+  stamp (same design); a correction or a fold names (``config_stamp_ns``) an unfold of its design;
+  every FVC measurement has its image (centroids) and fit of the same stamp, names an unfold of
+  its design, expects exactly that unfold's end angles, and images the end of a move of that
+  configuration; every correction move goes exactly to the angles of the newest FVC measurement
+  of its configuration stamped at or before it, which asked for a correction.
 
 A violation names the stamp, the topic and the design. What cannot be judged (records stamped
 before the recorder's first message of a topic; in a free-running recording, commands after the
@@ -49,6 +55,8 @@ class AuditResult:
     commands: int = 0
     designs: list = dataclasses.field(default_factory=list)  # design ids in boresight order
     field_changes: int = 0
+    moves: int = 0
+    fvc_images: int = 0
     violations: list = dataclasses.field(default_factory=list)
     notes: list = dataclasses.field(default_factory=list)
 
@@ -65,8 +73,9 @@ class AuditResult:
             out.append(f"... and {len(self.violations) - limit} more")
         out += [f"note: {n}" for n in self.notes]
         out.append(f"{'OK' if self.ok else 'FAIL'}: {self.boresights} boresights, {self.updates} wok tables, "
-                   f"{self.commands} commands, {len(self.designs)} designs, {self.field_changes} field changes "
-                   f"audited ({'lockstep' if self.lockstep else 'free-running'}); {len(self.violations)} violations")
+                   f"{self.commands} commands, {len(self.designs)} designs, {self.field_changes} field changes"
+                   f"{f', {self.moves} moves, {self.fvc_images} FVC images' if self.moves else ''}"
+                   f" audited ({'lockstep' if self.lockstep else 'free-running'}); {len(self.violations)} violations")
         return out
 
 
@@ -239,4 +248,84 @@ def audit(path, lockstep=None):
                          f"mid-update (not judged)")
     if early:
         res.notes.append(f"{early} records reference inputs from before the recorder's first message (not judged)")
+    _audit_moves(path, res, {t: v[-1] for t, v in status.items() if v})
     return res
+
+
+def _audit_moves(path, res, status_design):
+    """The moves and FVC lineage checks (see the module docstring); ``status_design``: stamp ->
+    design of the robot status of that stamp."""
+    from fps_msgs_py.flags import MoveKind
+    from fps_msgs_py.stamps import stamp_to_ns
+    from fps_msgs_py.topics import FVC_CENTROIDS, FVC_FIT, FVC_MEASURED, ROBOT_MOVES
+
+    from ..paths import PathStatus
+
+    moves, measured, images, fits = {}, {}, set(), set()
+    with LogReader(path) as reader:
+        names = {t.name for t in reader.topics() if t.count}
+        if ROBOT_MOVES.name not in names:
+            return
+        for m in reader.messages([ROBOT_MOVES.name, FVC_MEASURED.name, FVC_CENTROIDS.name, FVC_FIT.name]):
+            t = stamp_to_ns(m.message.header.stamp)
+            if m.topic == ROBOT_MOVES.name:
+                rows = ROBOT_MOVES.from_msg(m.message)
+                if len(rows):
+                    moves[t] = rows
+            elif m.topic == FVC_MEASURED.name:
+                measured[t] = FVC_MEASURED.from_msg(m.message)
+            elif m.topic == FVC_CENTROIDS.name:
+                images.add(t)
+            else:
+                fits.add(t)
+    res.moves, res.fvc_images = len(moves), len(images)
+    unfolds = {t: r for t, r in moves.items() if int(r["unfold"][0]) == MoveKind.UNFOLD}
+    ends = {t + int(round(float(r["duration"][0]) * 1e9)): t for t, r in moves.items()}
+    for t, rows in sorted(moves.items()):
+        d, kind, config = _single(rows["design_id"]), int(rows["unfold"][0]), int(rows["config_stamp_ns"][0])
+        name = {0: "fold", 1: "unfold", 2: "correction"}.get(kind, f"kind {kind}")
+        if d == -999 or len(set(rows["config_stamp_ns"].tolist())) > 1:
+            res.add(t, ROBOT_MOVES.name, -1, f"{name} record mixes designs or configurations")
+            continue
+        if kind == MoveKind.UNFOLD:
+            if config != t:
+                res.add(t, ROBOT_MOVES.name, d, f"unfold stamped {t} names the configuration stamped {config}")
+            elif t in status_design and status_design[t] != d:
+                res.add(t, ROBOT_MOVES.name, d, f"unfold of design {d} to a robot status of design {status_design[t]}")
+        elif config not in unfolds or _single(unfolds[config]["design_id"]) != d:
+            res.add(t, ROBOT_MOVES.name, d, f"{name} of design {d} names no unfold of that design (configuration "
+                                            f"stamped {config})")
+        if kind == MoveKind.CORRECTION:
+            before = [s for s, mrows in measured.items() if s <= t and int(mrows["config_stamp_ns"][0]) == config]
+            if not before:
+                res.add(t, ROBOT_MOVES.name, d, "correction move without an FVC measurement of its configuration")
+                continue
+            mrows = measured[max(before)]
+            if not mrows["correct"].any():
+                res.add(t, ROBOT_MOVES.name, d, f"correction move after the FVC measurement stamped {max(before)}, "
+                                                "which asked for none")
+            # a robot the straight move would have collided is held where it was (status HELD)
+            held = np.asarray(rows["status"]) == PathStatus.HELD
+            want_a = np.where(held, mrows["commanded_alpha"], mrows["new_alpha"])
+            want_b = np.where(held, mrows["commanded_beta"], mrows["new_beta"])
+            if not (np.array_equal(mrows["positioner_id"], rows["positioner_id"])
+                    and np.array_equal(want_a, rows["target_alpha"]) and np.array_equal(want_b, rows["target_beta"])):
+                res.add(t, ROBOT_MOVES.name, d, f"correction move not to the angles of the FVC measurement stamped "
+                                                f"{max(before)}")
+    for t, mrows in sorted(measured.items()):
+        d, config, move = _single(mrows["design_id"]), int(mrows["config_stamp_ns"][0]), int(mrows["move_stamp_ns"][0])
+        for what, have in (("image (centroids)", images), ("fit", fits)):
+            if t not in have:
+                res.add(t, FVC_MEASURED.name, d, f"FVC measurement without its {what} of the same stamp")
+        u = unfolds.get(config)
+        if u is None or _single(u["design_id"]) != d:
+            res.add(t, FVC_MEASURED.name, d, f"FVC measurement of design {d} names no unfold of that design "
+                                             f"(configuration stamped {config})")
+            continue
+        if not (np.array_equal(mrows["positioner_id"], u["positioner_id"])
+                and np.array_equal(mrows["expected_alpha"], u["target_alpha"])
+                and np.array_equal(mrows["expected_beta"], u["target_beta"])):
+            res.add(t, FVC_MEASURED.name, d, f"FVC measurement expects other angles than the unfold stamped {config}")
+        if ends.get(t) != move or int(moves[move]["config_stamp_ns"][0]) != config:
+            res.add(t, FVC_MEASURED.name, d, f"FVC image stamped {t} is not of the end of the move stamped {move} "
+                                             "of its configuration")

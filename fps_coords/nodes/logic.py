@@ -891,6 +891,14 @@ class MoveLogic:
         if brk.any():
             raise InputError(f"the correction moves broken robots {self.positioner_id[brk][:10].tolist()}")
         plan = plan_correction(self.model, self.alpha, self.beta, na, nb)
+        stuck = np.isin(self.positioner_id, self.broken)
+        if stuck.any():  # a broken robot is reported as such in every move record
+            import dataclasses
+
+            from ..paths import PathStatus
+
+            plan = dataclasses.replace(plan, status=np.where(stuck, PathStatus.STUCK, plan.status).astype(np.int8),
+                                       reason=np.where(stuck, "broken: never moved", plan.reason))
         if plan.clean:
             self.alpha, self.beta = plan.alpha[-1].copy(), plan.beta[-1].copy()
         return plan
