@@ -4,6 +4,7 @@
     fps-plot wok --log night.mcap [--time 2026-12-14T04:00:00 | --field 1001] -o wok.svg
     fps-plot night night.mcap [--field 1001] -o night.png
     fps-plot move --log night.mcap --field 1001 [--fold] [-o move.png] [--gif move.gif] [--frames 8]
+    fps-plot fvc --log night.mcap --field 1001 [--iteration K] [-o fvc.png]
     fps-report night.mcap [-o night.html]
 
 ``move`` draws the unfold (``--fold``: the fold) of a field from /fps/robot/trajectory,
@@ -11,9 +12,16 @@
 panels (``-o``, .png / .svg; default move.png unless only ``--gif`` is given) and/or an animated
 GIF (``--gif``; .mp4 only with ffmpeg). It prints the files written, one a line.
 
+``fvc`` draws the FVC loop of a field's configuration from /fps/fvc/fit, /fps/fvc/measured (and
+/fps/sim/fvc, the simulator's truth) (fps_coords.plot.fvc): one wok panel per image (``--iteration
+K``: only that one) with the robots' residuals as arrows (measured - expected, magnified, a key in
+um), dark / ambiguous / not-corrected robots marked, each title giving the image's RMS / p90 --
+the night summary's numbers. It prints the file written.
+
 Exit status: 0 written; 2 bad input: a log without the topics the picture needs (the message names
 them and lists what the log has), an unreadable log or design, a bad time or output name, a field
-without that move (the message lists the log's moves).
+without that move (the message lists the log's moves), a field without FVC images or without
+that iteration (the message lists the log's fields with FVC data / the field's iterations).
 """
 
 import argparse
@@ -109,6 +117,26 @@ def _cmd_move(opts):
     return "\n".join(written)
 
 
+def _cmd_fvc(opts):
+    from .fvc import NoFVCImages, draw_fvc, read_fvc, select_images
+    from .wok import save
+
+    _out(opts.output)
+    if opts.arrow_scale is not None and not opts.arrow_scale > 0:
+        raise _Usage(f"fvc: --arrow-scale must be > 0 mm per um, got {opts.arrow_scale}")
+    log = read_fvc(opts.log, field_id=opts.field)
+    try:
+        images, every = select_images(log, opts.field, opts.iteration)
+    except NoFVCImages as exc:
+        raise _Usage(f"fvc: {exc}") from None
+    from ..instrument import Instrument
+
+    fig = draw_fvc(images, Instrument(log.site), every=every, arrow_scale=opts.arrow_scale, dpi=opts.dpi,
+                   n_configs=len(log.configurations(opts.field)))
+    save(fig, opts.output, dpi=opts.dpi)
+    return opts.output
+
+
 def _cmd_report(opts):
     from .report import write_report
 
@@ -148,6 +176,15 @@ def _parser():
     m.add_argument("--frames", type=int, default=8, help="panels of the frame strip (default 8)")
     m.add_argument("--dpi", type=int, default=100)
     m.set_defaults(run=_cmd_move)
+    v = sub.add_parser("fvc", help="a field's FVC loop of a log: the robots' residuals in the wok, per image")
+    v.add_argument("--log", required=True, help="MCAP log with /fps/fvc/fit and /fps/fvc/measured")
+    v.add_argument("--field", type=int, required=True, help="field id")
+    v.add_argument("--iteration", type=int, help="only this image (0: after the blind move, k: after correction k)")
+    v.add_argument("-o", "--output", default="fvc.png", help="file.png or file.svg (default fvc.png)")
+    v.add_argument("--arrow-scale", type=float, help="mm of arrow per um of residual (default: the largest "
+                   "image p90 drawn as 18 mm)")
+    v.add_argument("--dpi", type=int, default=100)
+    v.set_defaults(run=_cmd_fvc)
     r = sub.add_parser("report", help="one self-contained HTML page of a night's log")
     _report_args(r)
     return p

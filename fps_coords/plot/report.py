@@ -2,8 +2,10 @@
 
 Images are PNGs embedded as ``data:image/png;base64`` URIs, the style is inline, there is no
 script and no external reference, so the page opens from a mail attachment or a USB stick. It
-holds: the night's summary table (per field and overall), the night figure (all fields), and per
-field its wok at the field's first robot status and its own night figure.
+holds: the night's summary table (per field and overall), the FVC table (per field, when the log
+has FVC images: the night summary's ``fvc_`` figures, as fps-night prints them), the night figure
+(all fields), and per field its wok at the field's first robot status, its FVC residuals (fps-plot
+fvc's picture) and its own night figure.
 """
 
 import base64
@@ -143,8 +145,31 @@ _COLUMNS = (("field", "field"), ("start", "start (UTC)"), ("end", "end (UTC)"), 
             ("collision", "lost to collision (max)"))
 
 
-def _table(rows):
-    columns = _FIGURE_COLUMNS if rows and "updates" in rows[0] else _COLUMNS
+def fvc_rows(night):
+    """Per-field FVC rows of the report: the night summary's ``fvc_`` figures of each field with FVC
+    images, as :func:`fps_coords.sim.summary.fvc_cells` formats them (the fps-night summary's FVC
+    table and fps-plot fvc's titles print the same texts); [] when no field has any."""
+    if night.figures is None:
+        return []
+    from ..sim.summary import fvc_cells
+
+    return [dict(field=str(f["field_id"]), **fvc_cells(f)) for f in night.figures["summary"]["fields"]
+            if not f["skipped"] and f.get("fvc_images")]
+
+
+_FVC_COLUMNS = (("field", "field"), ("images", "FVC images"), ("blind_rms", "blind RMS (um)"),
+                ("blind_p90", "blind p90 (um)"), ("blind_true_rms", "blind true RMS (um)"),
+                ("blind_true_p90", "blind true p90 (um)"), ("final_rms", "final RMS (um)"),
+                ("final_p90", "final p90 (um)"), ("final_true_rms", "final true RMS (um)"),
+                ("final_true_p90", "final true p90 (um)"), ("dark", "dark fibres (image 0)"),
+                ("fiducial_rms", "fiducial fit RMS, max (um)"), ("corrected", "robots corrected"),
+                ("held", "held by the correction (would collide)"),
+                ("correction_s", "correction moves (s)"), ("action", "last action"))
+
+
+def _table(rows, columns=None, table_id="summary"):
+    if columns is None:
+        columns = _FIGURE_COLUMNS if rows and "updates" in rows[0] else _COLUMNS
     head = "".join(f"<th class='l'>{html.escape(t)}</th>" if k == "field" else f"<th>{html.escape(t)}</th>"
                    for k, t in columns)
     body = []
@@ -152,7 +177,7 @@ def _table(rows):
         cells = "".join(f"<td class='l'>{html.escape(r[k])}</td>" if k == "field" else f"<td>{html.escape(r[k])}</td>"
                         for k, _ in columns)
         body.append(f"<tr>{cells}</tr>")
-    return f"<table id='summary'><tr>{head}</tr>{''.join(body)}</table>"
+    return f"<table id='{table_id}'><tr>{head}</tr>{''.join(body)}</table>"
 
 
 def build_report(path, *, wok_per_field=True, dpi=80):
@@ -173,6 +198,12 @@ def build_report(path, *, wok_per_field=True, dpi=80):
                      "placement errors are against the guider's measured scale.</p>")
     else:
         parts.append(f"<p class='note'>Truth: {html.escape(night.truth_source)}.</p>")
+    fvc = fvc_rows(night)
+    if fvc:
+        parts += ["<h2>FVC</h2>", _table(fvc, _FVC_COLUMNS, "fvc"),
+                  "<p class='note'>RMS / p90 of the assigned robots' metrology fibres: blind = image 0 (after the "
+                  "unfold), final = the field's last image; measured = the FVC fit's (/fps/fvc/fit), true = the "
+                  "simulator's (/fps/sim/fvc, dark fibres included; '-' without it).</p>"]
     parts += ["<h2>Night</h2>", f"<img id='night_all' alt='night' src='{png_data_uri(draw_night(night), dpi)}'>"]
     instrument = None
     if night.snapshots or night.figures is not None:
@@ -180,6 +211,16 @@ def build_report(path, *, wok_per_field=True, dpi=80):
 
         instrument = Instrument(night.site)
     windows = night.figures["windows"] if night.figures is not None else {}
+    fvc_log = None
+    if fvc:
+        try:
+            from .fvc import read_fvc
+
+            fvc_log = read_fvc(path, summary_stamps={
+                f["field_id"]: list(f["fvc_stamps_ns"]) for f in night.figures["summary"]["fields"]
+                if not f["skipped"] and f.get("fvc_images")})
+        except Exception as exc:  # noqa: BLE001 - the rest of the report stands without the FVC pictures
+            parts.append(f"<p class='note'>FVC pictures not drawn: {html.escape(str(exc))}</p>")
     for f in (list(windows) if windows else night.field_ids()):
         parts.append(f"<h2 id='field_{f}'>Field {f}</h2>")
         if wok_per_field and (f in windows or f in night.snapshots):
@@ -195,6 +236,15 @@ def build_report(path, *, wok_per_field=True, dpi=80):
                              f"src='{png_data_uri(draw_wok(scene, figsize=(12, 9.5)), dpi)}'>")
             except Exception as exc:  # one bad field must not lose the whole report
                 parts.append(f"<p class='note'>wok of field {f} not drawn: {html.escape(str(exc))}</p>")
+        if fvc_log is not None and fvc_log.summary_stamps.get(f):
+            try:
+                from .fvc import draw_fvc, select_images
+
+                images, every = select_images(fvc_log, f)
+                parts.append(f"<img id='fvc_{f}' alt='FVC residuals of field {f}' "
+                             f"src='{png_data_uri(draw_fvc(images, instrument, every=every, panel_size=5.0), dpi)}'>")
+            except Exception as exc:  # noqa: BLE001 - one bad field must not lose the whole report
+                parts.append(f"<p class='note'>FVC of field {f} not drawn: {html.escape(str(exc))}</p>")
         parts.append(f"<img id='night_{f}' alt='night of field {f}' "
                      f"src='{png_data_uri(draw_night(night, f, figsize=(12, 9)), dpi)}'>")
     parts.append("</body></html>")

@@ -1,16 +1,20 @@
 """Night summary from the suite's messages: per field targets placed, unreachable, outside the
 field model, lost to collisions; guider scale error against the truth over time; fibre placement
-error caused by the scale error. Streaming: feed it ``(topic, log_time_ns, publish_time_ns, msg)``
-tuples -- exactly what :meth:`fps_coords.log.reader.LogReader.messages` yields, or what the
-night driver receives on the topics -- then call :meth:`NightSummary.finish`.
+error caused by the scale error; the robot moves; the FVC loop of each field's configuration
+(images, blind and final RMS / p90 measured and true, dark fibres, fiducial fit, the loop's last
+action: :func:`fvc_figures`; read from the FVC topics, :func:`fvc_topics`, when fed them).
+Streaming: feed it ``(topic, log_time_ns, publish_time_ns, msg)`` tuples -- exactly what
+:meth:`fps_coords.log.reader.LogReader.messages` yields, or what the night driver receives on
+the topics -- then call :meth:`NightSummary.finish`.
 
 Only small per-update values are kept (no message is stored), except the commanded angles when
-``keep_commands`` is set (short nights, for the reproducibility test).
+``keep_commands`` is set (short nights, for the reproducibility test); an FVC image's assigned
+robots' expected positions and its truth are kept until both are in, then reduced to figures.
 """
 
 import numpy as np
 
-from fps_msgs_py.flags import RobotFlags, WokTargetFlags
+from fps_msgs_py.flags import FVCAction, MoveKind, RobotFlags, WokTargetFlags
 
 CONVERGED_PPM = 5.0
 
@@ -202,30 +206,37 @@ class NightSummary:
 
 
 def _move_row(rows):
-    """One ROBOT_MOVES message as the summary keeps it: counts per PathStatus, not the robots."""
+    """One ROBOT_MOVES message as the summary keeps it: counts per PathStatus, not the robots.
+    ``kind``: the ``unfold`` column (MOVE_FOLD 0, MOVE_UNFOLD 1, MOVE_CORRECTION 2); ``unfold``:
+    the move to the configuration (kind 1 only: an FVC correction is not an unfold)."""
     st = rows["status"]
     first = lambda c, d: type(d)(rows[c][0]) if len(rows) else d  # noqa: E731
-    return dict(field_id=first("field_id", -1), design_id=first("design_id", -1), unfold=bool(first("unfold", 0)),
-                duration=first("duration", 0.0), min_clearance=first("min_clearance", float("nan")),
-                plan_time=first("plan_time", 0.0), n=len(rows),
+    kind = first("unfold", 0)
+    return dict(field_id=first("field_id", -1), design_id=first("design_id", -1), unfold=kind == MoveKind.UNFOLD,
+                kind=kind, duration=first("duration", 0.0), min_clearance=first("min_clearance", float("nan")),
+                plan_time=first("plan_time", 0.0), n=len(rows), config_stamp_ns=first("config_stamp_ns", 0),
                 reached=int(np.count_nonzero(st == 0)), folded=int(np.count_nonzero(st == 1)),
                 deadlocked=int(np.count_nonzero(st == 2)), left_folded=int(np.count_nonzero(st == 3)),
-                stuck=int(np.count_nonzero(st == 4)))
+                stuck=int(np.count_nonzero(st == 4)), held=int(np.count_nonzero(st == 5)))
 
 
 def field_moves(moves, field_id, start_ns, end_ns):
     """The field's moves: ``unfold`` (the move to its configuration: the first one of the field
     stamped before the window's end) and ``fold`` (the first fold of the field after that), each
-    a :func:`_move_row` dict with its ``stamp_ns`` and ``end_ns``, or None."""
-    out = dict(unfold=None, fold=None)
+    a :func:`_move_row` dict with its ``stamp_ns`` and ``end_ns``, or None; ``corrections``: the
+    FVC correction moves of the field between the two (a list of such dicts)."""
+    out = dict(unfold=None, fold=None, corrections=[])
     for t in sorted(moves):
         m = moves[t]
         if m["field_id"] != field_id:
             continue
         row = dict(m, stamp_ns=t, end_ns=t + int(round(m["duration"] * 1e9)))
-        if m["unfold"] and t < end_ns and out["unfold"] is None:
+        kind = m.get("kind", int(m["unfold"]))
+        if kind == MoveKind.UNFOLD and t < end_ns and out["unfold"] is None:
             out["unfold"] = row
-        elif not m["unfold"] and out["unfold"] is not None and out["fold"] is None:
+        elif kind == MoveKind.CORRECTION and out["unfold"] is not None and out["fold"] is None:
+            out["corrections"].append(row)
+        elif kind == MoveKind.FOLD and out["unfold"] is not None and out["fold"] is None:
             out["fold"] = row
     return out
 
@@ -233,15 +244,146 @@ def field_moves(moves, field_id, start_ns, end_ns):
 def move_figures(mv):
     """Per-field move figures (``move_`` keys of a summary field): unfold / fold durations (s,
     NaN: no move), robots reached / folded (unassigned) / deadlocked / left folded / stuck of the
-    unfold, the closest clearance (mm) of both moves, the time the robots arrived."""
+    unfold, the closest clearance (mm) of both moves, the time the robots arrived; the FVC
+    correction moves (``corrections``, their total duration ``correction_s``)."""
     u, f = mv["unfold"], mv["fold"]
     nan = float("nan")
     clear = [m["min_clearance"] for m in (u, f) if m is not None]
+    corr = mv.get("corrections", [])
     return dict(unfold_s=u["duration"] if u else nan, fold_s=f["duration"] if f else nan,
                 reached=u["reached"] if u else 0, folded=u["folded"] if u else 0,
                 deadlocked=u["deadlocked"] if u else 0, left_folded=u["left_folded"] if u else 0,
                 stuck=u["stuck"] if u else 0, clearance_mm=min(clear) if clear else nan,
-                arrived_ns=u["end_ns"] if u else None, moved=u is not None)
+                arrived_ns=u["end_ns"] if u else None, moved=u is not None,
+                corrections=len(corr), correction_s=float(sum(m["duration"] for m in corr)))
+
+
+# --------------------------------------------------------------------------- FVC figures
+#: FVC_FIT ``action`` -> the word the summary, the report and fps-plot fvc print.
+FVC_ACTIONS = {FVCAction.DONE: "done", FVCAction.CORRECT: "correct", FVCAction.GAVE_UP: "gave up",
+               FVCAction.FAILED: "failed"}
+#: FVC_FIT columns kept per image (with the lineage).
+_FVC_FIT_KEEP = ("action", "fiducial_rms_um", "n_fiducials", "n_centroids", "n_matched", "n_dark", "n_ambiguous",
+                 "n_spurious", "n_assigned", "rms_um", "p90_um", "max_um", "n_corrected", "turbulence_rms_um",
+                 "compute_s", "field_id", "design_id", "config_stamp_ns", "move_stamp_ns", "iteration")
+
+
+def _fvc_fit_row(row):
+    """One FVC_FIT row as the summary keeps it: the figures and lineage, as Python numbers."""
+    return {k: (float(row[k]) if row.dtype[k].kind == "f" else int(row[k])) for k in _FVC_FIT_KEEP}
+
+
+def true_offsets_um(ids, expected_x, expected_y, true_ids, true_x, true_y):
+    """|true - expected| (um) of the metrology fibre of each robot ``ids`` (its expected wok x, y
+    mm, from FVC_MEASURED), the truth (SIM_FVC kind-1 rows: ``true_ids`` = source_id, true x, y mm)
+    of the same image; NaN for a robot the truth lacks. Dark robots count: the truth knows where
+    they are."""
+    ids = np.asarray(ids, np.int64)
+    tid = np.asarray(true_ids, np.int64)
+    out = np.full(len(ids), np.nan)
+    if not len(tid) or not len(ids):
+        return out
+    order = np.argsort(tid, kind="stable")
+    k = np.clip(np.searchsorted(tid[order], ids), 0, len(tid) - 1)
+    hit = tid[order][k] == ids
+    j = order[k][hit]
+    out[hit] = np.hypot(np.asarray(true_x, float)[j] - np.asarray(expected_x, float)[hit],
+                        np.asarray(true_y, float)[j] - np.asarray(expected_y, float)[hit]) * 1e3
+    return out
+
+
+def offset_figures(offset_um):
+    """RMS, 90th percentile (numpy's linear interpolation), max and count of the finite offsets (um);
+    NaN (count 0) when there is none."""
+    v = np.asarray(offset_um, float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return dict(rms_um=float("nan"), p90_um=float("nan"), max_um=float("nan"), n=0)
+    return dict(rms_um=float(np.sqrt(np.mean(v * v))), p90_um=float(np.percentile(v, 90)), max_um=float(v.max()),
+                n=int(len(v)))
+
+
+def field_images(images, field_id, *, config_stamp_ns=None, before_ns=None):
+    """The FVC images of one field's configuration, as a list of (stamp_ns, image dict) by
+    iteration (then stamp). ``images``: {stamp: fit dict} (:attr:`NightSummary.fvc`, or
+    :func:`fps_coords.plot.fvc.read_fvc`'s). The configuration is the one stamped
+    ``config_stamp_ns`` (the field's unfold) when the field has images of it; else the field's
+    first configuration (by its first image) imaged before ``before_ns`` (the window's end), else
+    its first. Every reader of a log (summary, report, fps-plot fvc) picks the images with this."""
+    mine = [(t, m) for t, m in images.items() if m.get("field_id") == int(field_id)]
+    if not mine:
+        return []
+    configs = {}
+    for t, m in sorted(mine, key=lambda tm: tm[0]):
+        configs.setdefault(m["config_stamp_ns"], []).append((t, m))
+    if config_stamp_ns is not None and config_stamp_ns in configs:
+        pick = config_stamp_ns
+    else:
+        order = list(configs)  # by first image (insertion in stamp order)
+        early = [c for c in order if before_ns is None or configs[c][0][0] <= before_ns]
+        pick = (early or order)[0]
+    return sorted(configs[pick], key=lambda tm: (tm[1]["iteration"], tm[0]))
+
+
+def field_configurations(images, field_id):
+    """The config stamps of the field's FVC images, in the order of their first image."""
+    seen = []
+    for t, m in sorted(images.items()):
+        if m.get("field_id") == int(field_id) and m["config_stamp_ns"] not in seen:
+            seen.append(m["config_stamp_ns"])
+    return seen
+
+
+def fvc_figures(imgs, mv=None):
+    """Per-field FVC figures (``fvc_`` keys of a summary field) of the images :func:`field_images`
+    picked: ``images``; ``blind_*`` of iteration 0 and ``final_*`` of the last image: ``rms_um``,
+    ``p90_um`` (FVC_FIT: the assigned robots measured) and ``true_rms_um``, ``true_p90_um``
+    (SIM_FVC vs the expected positions, every assigned robot; NaN without truth); ``dark``
+    (n_dark of iteration 0), ``fiducial_rms_um`` (the largest of the images), ``action`` (of the
+    last image, :data:`FVC_ACTIONS`), ``corrected`` (robots moved, summed over the images followed
+    by a correction: what the FVC asked for), ``config_stamp_ns``, ``stamps_ns``; from ``mv``
+    (field_moves) the correction moves' total duration ``correction_s`` and the robots they held
+    (``held``: PathStatus 5, a correction that would collide, not made)."""
+    nan = float("nan")
+    out = dict(images=len(imgs), config_stamp_ns=None, stamps_ns=[t for t, _ in imgs], iterations=[],
+               action=None, action_code=None, dark=0, fiducial_rms_um=nan, corrected=0,
+               correction_s=float(sum(m["duration"] for m in (mv or {}).get("corrections", []))),
+               held=int(sum(m.get("held", 0) for m in (mv or {}).get("corrections", []))))
+    for k in ("blind", "final"):
+        out.update({f"{k}_{q}": nan for q in ("rms_um", "p90_um", "max_um", "true_rms_um", "true_p90_um",
+                                              "true_max_um")})
+    if not imgs:
+        return out
+    blind = next((m for _, m in imgs if m["iteration"] == 0), None)
+    last = imgs[-1][1]
+    for k, m in (("blind", blind), ("final", last)):
+        if m is None:
+            continue
+        for q in ("rms_um", "p90_um", "max_um", "true_rms_um", "true_p90_um", "true_max_um"):
+            out[f"{k}_{q}"] = float(m.get(q, nan))
+    fid = [m["fiducial_rms_um"] for _, m in imgs if np.isfinite(m["fiducial_rms_um"])]
+    out.update(config_stamp_ns=last["config_stamp_ns"], iterations=[m["iteration"] for _, m in imgs],
+               action_code=last["action"], action=FVC_ACTIONS.get(last["action"], f"action {last['action']}"),
+               dark=blind["n_dark"] if blind is not None else 0, fiducial_rms_um=max(fid) if fid else nan,
+               corrected=int(sum(m["n_corrected"] for _, m in imgs if m["action"] == FVCAction.CORRECT)))
+    return out
+
+
+def um_text(v, ndp=1):
+    """An offset (um) as every FVC table prints it: ``ndp`` decimals, '-' for NaN."""
+    return f"{v:.{ndp}f}" if v is not None and np.isfinite(v) else "-"
+
+
+def fvc_cells(f):
+    """The FVC figures of a summary field as the texts the summary table, the report and the
+    fps-plot fvc titles print (one formatting: the three agree to the digit)."""
+    t = lambda k: um_text(f[f"fvc_{k}"])  # noqa: E731
+    return dict(images=str(f["fvc_images"]), blind_rms=t("blind_rms_um"), blind_p90=t("blind_p90_um"),
+                blind_true_rms=t("blind_true_rms_um"), blind_true_p90=t("blind_true_p90_um"),
+                final_rms=t("final_rms_um"), final_p90=t("final_p90_um"),
+                final_true_rms=t("final_true_rms_um"), final_true_p90=t("final_true_p90_um"),
+                dark=str(f["fvc_dark"]), fiducial_rms=t("fiducial_rms_um"), corrected=str(f["fvc_corrected"]),
+                held=str(f["fvc_held"]), correction_s=f"{f['fvc_correction_s']:.1f}", action=f["fvc_action"] or "-")
 
 
 def converged_after(err_ppm, limit=CONVERGED_PPM):
@@ -287,6 +429,30 @@ def placement_notes(summary):
     return out
 
 
+def fvc_table(summary):
+    """The FVC lines of the summary (none when no field has FVC images): per field the images of
+    its configuration, the blind (image 0) and final (last image) RMS / p90 um of the assigned
+    robots' metrology fibres, measured (the FVC fit) and true (the simulator's), dark fibres of
+    image 0, the worst fiducial fit RMS, robots corrected (the FVC's), those of them the correction
+    moves held (would collide), the correction moves' seconds, the loop's last action."""
+    shown = [f for f in summary["fields"] if not f["skipped"] and f.get("fvc_images")]
+    if not shown:
+        return []
+    lines = [f"{'fvc':>8} {'id':>6} {'img':>3} {'blind um':>8} {'p90':>6} {'true':>6} {'p90':>6} {'final um':>8} "
+             f"{'p90':>6} {'true':>6} {'p90':>6} {'dark':>4} {'fid um':>6} {'corr':>5} {'held':>4} {'corr s':>6} "
+             f"{'action':>7}"]
+    for f in shown:
+        c = fvc_cells(f)
+        lines.append(f"{f['name']:>8} {f['field_id']:>6} {c['images']:>3} {c['blind_rms']:>8} {c['blind_p90']:>6} "
+                     f"{c['blind_true_rms']:>6} {c['blind_true_p90']:>6} {c['final_rms']:>8} {c['final_p90']:>6} "
+                     f"{c['final_true_rms']:>6} {c['final_true_p90']:>6} {c['dark']:>4} {c['fiducial_rms']:>6} "
+                     f"{c['corrected']:>5} {c['held']:>4} {c['correction_s']:>6} {c['action']:>7}")
+    lines.append("fvc: RMS / p90 um of the assigned robots' metrology fibres, blind = image 0 (after the unfold), "
+                 "final = the last image; measured = the FVC fit's (/fps/fvc/fit), true = the simulator's "
+                 "(/fps/sim/fvc, dark fibres included; '-' without it)")
+    return lines
+
+
 def format_summary(summary, plan, wall_s=None):
     """The end-of-night report, as lines."""
     from .plan import hhmm, iso
@@ -316,6 +482,7 @@ def format_summary(summary, plan, wall_s=None):
                          f"{f['move_left_folded']:>8} {f['move_stuck']:>5} {f['move_clearance_mm']:>8.3f} "
                          f"{iso(f['move_arrived_ns'])[11:19]:>8}" + (f"  (window started {late / 1e9:.0f} s late)"
                                                                     if late > 0 else ""))
+    lines += fvc_table(summary)
     for f in summary["fields"]:
         if not f["skipped"] and f["no_command"]:
             from .plan import iso
@@ -375,7 +542,9 @@ def log_figures(path):
     Field windows come from the plan the log's metadata names (``fps-night`` records it, with the
     boresight rate it ran at), the truth from the plan; a log without a loadable plan gets windows
     from its robot status stamps (first to last of each field) and the truth from the log
-    (/fps/sim/truth or a metadata record), if any."""
+    (/fps/sim/truth or a metadata record), if any. The FVC topics (:func:`log_topics`) are fed
+    too: a log with FVC images has the ``fvc_`` figures of each field (:func:`fvc_figures`, the
+    numbers fps-plot fvc and the report's FVC table print)."""
     import os
 
     from ..log.reader import LogReader
@@ -383,7 +552,7 @@ def log_figures(path):
 
     with LogReader(path) as reader:
         meta = reader.metadata.get("recording", {})
-        summary = NightSummary().feed(reader.messages(topics=summary_topics()))
+        summary = NightSummary().feed(reader.messages(topics=log_topics()))
         plan = slots = None
         plan_path = meta.get("plan", "")
         if plan_path.endswith((".yaml", ".yml")) and os.path.exists(plan_path):
