@@ -26,7 +26,7 @@ if _ROOT not in sys.path:  # run as a script from a checkout
 
 from fps_coords.errors import FPSError  # noqa: E402
 from fps_coords.sim.plan import PlanError, hhmm, load_plan  # noqa: E402
-from fps_coords.sim.summary import TOPICS as SUMMARY_TOPICS, NightSummary, format_summary  # noqa: E402
+from fps_coords.sim.summary import TOPICS as SUMMARY_TOPICS, NightSummary, format_summary, log_topics  # noqa: E402
 from fps_msgs_py.env import configure_ros_environment  # noqa: E402
 from launch_scripts.launch_suite import Suite, default_params_dir, format_value, launch  # noqa: E402
 
@@ -185,7 +185,7 @@ def run_night(plan_path, *, speed=None, compose=False, output=None, rate_hz=None
         from fps_coords.log.reader import LogReader
 
         with LogReader(output) as reader:  # the summary is the log's, not the driver's
-            logged = NightSummary(keep_commands=keep_commands).feed(reader.messages(topics=SUMMARY_TOPICS))
+            logged = NightSummary(keep_commands=keep_commands).feed(reader.messages(topics=log_topics()))
         result["logged"] = logged
     else:
         logged = summary

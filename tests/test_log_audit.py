@@ -180,6 +180,8 @@ def test_moves_and_fvc_lineage_tampered(night, tmp_path):
     design = int(next(rows for t, rows in moves if t == corr)["design_id"][0])
 
     def edit(topic, msg, lt):
+        if not hasattr(msg, "header"):  # /clock
+            return [(msg, lt)]
         t = stamp_to_ns(msg.header.stamp)
         if topic == ROBOT_MOVES.name and t == corr:
             rows = ROBOT_MOVES.from_msg(msg).copy()

@@ -178,7 +178,9 @@ def test_every_field_moves_from_the_fold_and_folds_executed_and_recorded(runs):
         js = [j for j in got["joints"] if t <= j[0] <= end]
         stamps = np.array([j[0] for j in js])
         assert np.all(np.diff(stamps) > 0) and stamps[-1] == end
-        assert np.all(np.diff(stamps[:-1]) == 100_000_000) and len(stamps) >= int(ts[-1] * 10)
+        inner = stamps[(stamps > t) & (stamps < end)]  # a move may start and end off the 10 Hz grid
+        assert np.all(inner % 100_000_000 == 0) and np.all(np.diff(inner) == 100_000_000)
+        assert len(stamps) >= int(ts[-1] * 10)
     lines = "\n".join(runs[0]["lines"])
     assert "   moves     id unfold s  fold s" in lines, lines
     for other in logs[1:]:  # processes twice and composed: the same moves and the same true angles

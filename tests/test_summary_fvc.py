@@ -195,7 +195,7 @@ def test_format_summary_fvc_table_and_none_without_fvc():
     assert on[k + 2].startswith("fvc: RMS / p90 um of the assigned robots")
     # the same night without FVC messages: the same lines without the FVC table (and nothing else changes)
     s = feed(NightSummary(), [(T.ROBOT_MOVES, moves_msg(CONFIG, T.MOVE_UNFOLD, 30.0)),
-                              (T.ROBOT_MOVES, moves_msg(CONFIG + 35 * S, T.MOVE_CORRECTION, 5.5)),
+                              (T.ROBOT_MOVES, moves_msg(CONFIG + 32 * S, T.MOVE_CORRECTION, 5.5, status=(0, 5, 0))),
                               (T.ROBOT_MOVES, moves_msg(CONFIG + 500 * S, T.MOVE_FOLD, 31.0))])
     off = format_summary(finish(s), PLAN)
     assert off == on[:k] + on[k + 3:]

@@ -156,7 +156,8 @@ class NightSummary:
             sc = inwin(self.scale)
             placed = [self.status[t][1] for t in st]
             mv = field_moves(self.moves, fid, s.start_ns, s.end_ns)
-            arrived = mv["unfold"]["end_ns"] if mv["unfold"] else s.start_ns  # a window the move overran starts later
+            # a window the moves (the unfold and its FVC corrections) overran starts later
+            arrived = move_figures(mv)["arrived_ns"] if mv["unfold"] else s.start_ns
             ticks = range(s.start_ns, s.end_ns, int(period_ns)) if period_ns else st
             gaps = [t for t in ticks if t not in self.command_stamps and t > arrived]
             # placement error: the scale used for the wok at t is the guider's last applied before t
@@ -244,17 +245,18 @@ def field_moves(moves, field_id, start_ns, end_ns):
 def move_figures(mv):
     """Per-field move figures (``move_`` keys of a summary field): unfold / fold durations (s,
     NaN: no move), robots reached / folded (unassigned) / deadlocked / left folded / stuck of the
-    unfold, the closest clearance (mm) of both moves, the time the robots arrived; the FVC
-    correction moves (``corrections``, their total duration ``correction_s``)."""
+    unfold, the closest clearance (mm) of all its moves, the time the robots arrived (the end of
+    the unfold, or of its last FVC correction); the FVC correction moves (``corrections``, their
+    total duration ``correction_s``)."""
     u, f = mv["unfold"], mv["fold"]
     nan = float("nan")
-    clear = [m["min_clearance"] for m in (u, f) if m is not None]
     corr = mv.get("corrections", [])
+    clear = [m["min_clearance"] for m in [u, f] + corr if m is not None]
     return dict(unfold_s=u["duration"] if u else nan, fold_s=f["duration"] if f else nan,
                 reached=u["reached"] if u else 0, folded=u["folded"] if u else 0,
                 deadlocked=u["deadlocked"] if u else 0, left_folded=u["left_folded"] if u else 0,
                 stuck=u["stuck"] if u else 0, clearance_mm=min(clear) if clear else nan,
-                arrived_ns=u["end_ns"] if u else None, moved=u is not None,
+                arrived_ns=(corr[-1] if corr else u)["end_ns"] if u else None, moved=u is not None,
                 corrections=len(corr), correction_s=float(sum(m["duration"] for m in corr)))
 
 
