@@ -123,3 +123,23 @@ def test_converged_after():
     assert converged_after(np.array([300, 4, 6, 1])) == 3
     assert converged_after(np.array([300, 4, 6])) is None
     assert converged_after(np.array([])) is None
+
+
+def test_fvc_plan_key(tmp_path):
+    """``fvc``: on by default when the robots move, off with them; on without moves, an unknown
+    key or a bad value is a PlanError naming it."""
+    base = SHORT.format(site="APO", ra=37.0, dec=25.0, design="generate")
+    plan = load_plan(write(tmp_path, base))
+    assert plan.robots.moves and plan.fvc.on and plan.fvc.max_images == 2 and plan.fvc.target_p90_um == 30.0
+    assert plan.fvc.seed == plan.truth.seed and plan.fvc.turbulence_um == 0.0
+    plan = load_plan(write(tmp_path, base + "robots: {moves: false}\n", "nomoves.yaml"))
+    assert not plan.fvc.on
+    plan = load_plan(write(tmp_path, base + "fvc: {turbulence_um: 5, max_images: 3, seed: 4}\n", "turb.yaml"))
+    assert plan.fvc.on and plan.fvc.turbulence_um == 5.0 and plan.fvc.max_images == 3 and plan.fvc.seed == 4
+    for extra, msg in (("robots: {moves: false}\nfvc: {enabled: true}\n", "fvc: enabled needs robot moves"),
+                       ("fvc: {exposure: 5}\n", "exposure"),
+                       ("fvc: {max_images: 0}\n", "max_images"),
+                       ("fvc: {enabled: 1}\n", "enabled must be true or false"),
+                       ("fvc: [1]\n", "fvc must be a mapping")):
+        with pytest.raises(PlanError, match=msg):
+            load_plan(write(tmp_path, base + extra, "bad.yaml"))

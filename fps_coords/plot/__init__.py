@@ -10,7 +10,10 @@ nothing here imports rclpy except the log readers, which need it to decode CDR m
 * :mod:`~fps_coords.plot.wok`    ``draw_wok(scene)``: the wok figure (PNG / SVG).
 * :mod:`~fps_coords.plot.night`  ``night_series(log)`` / ``draw_night(series)``: altitude,
   parallactic angle, guider scale vs applied (and truth), placement error, reachable targets.
+* :mod:`~fps_coords.plot.move`   ``read_moves(log)`` / ``draw_move`` / ``write_gif``: a robot move (unfold,
+  FVC correction, fold) as planned and as executed (the joint states).
+* :mod:`~fps_coords.plot.fvc`    ``read_fvc(log, field)`` / ``draw_fvc``: quiver of each FVC image's residuals.
 * :mod:`~fps_coords.plot.report` ``write_report(log, html)``: one self-contained HTML page.
 * :mod:`~fps_coords.plot.logdata` reading MCAP logs (``fps_coords.log.reader.LogReader``).
-* :mod:`~fps_coords.plot.cli`    ``fps-plot wok|night`` and ``fps-report`` (``python -m fps_coords.plot``).
+* :mod:`~fps_coords.plot.cli`    ``fps-plot wok|night|move|fvc|report`` and ``fps-report`` (``python -m fps_coords.plot``).
 """

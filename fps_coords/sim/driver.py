@@ -20,7 +20,7 @@ robots arrived (/fps/sim/fibres stamped with the move's end). After the last upd
 it calls the robot node's ``fold`` service and does the same with the fold. A window whose
 start the moves overran starts at the first tick after the robots arrived.
 
-FVC (plan ``fvc.on``, issue 14): after an unfold the simulated FVC images the robots at the move's
+FVC (plan ``fvc: {enabled}``, issue 14): after an unfold the simulated FVC images the robots at the move's
 end and the FVC node answers (/fps/fvc/fit stamped with the image); when it asks for a
 correction, the robot node publishes the correction move and the driver executes it like any
 other move, and waits for the next image's answer -- until the FVC node is done or gives up.

@@ -42,7 +42,7 @@ class PlanError(ConfigurationError):
 _TOP_KEYS = {"name", "site", "night", "boresight_rate_hz", "altitude_limit", "overhead_s", "weather", "truth",
              "fields", "description", "robots", "fvc"}
 _ROBOTS_KEYS = {"moves", "broken", "blind_error_um", "seed"}
-_FVC_KEYS = {"on", "turbulence_um", "max_images", "target_p90_um", "dark_fraction", "seed"}
+_FVC_KEYS = {"enabled", "turbulence_um", "max_images", "target_p90_um", "dark_fraction", "seed"}
 _FIELD_KEYS = {"name", "field_id", "ra", "dec", "position_angle", "start", "exposure_s", "n_exposures", "design",
                "design_seed", "fill"}
 _TRUTH_KEYS = {"seed", "initial_error_ppm", "ppm_per_c", "drift_ppm_per_hour", "rotation_deg", "offset_mm",
@@ -79,11 +79,11 @@ def _fvc(path, doc, robots, truth_seed):
     if not isinstance(doc, dict):
         raise PlanError(f"{path}: fvc must be a mapping, got {doc!r}")
     _unknown(path, "fvc", doc, _FVC_KEYS)
-    on = doc.get("on", robots.moves)
+    on = doc.get("enabled", robots.moves)  # (not "on": YAML 1.1 reads the key on as true)
     if not isinstance(on, bool):
-        raise PlanError(f"{path}: fvc: on must be true or false, got {on!r}")
+        raise PlanError(f"{path}: fvc: enabled must be true or false, got {on!r}")
     if on and not robots.moves:
-        raise PlanError(f"{path}: fvc: on needs robot moves (robots: moves is false)")
+        raise PlanError(f"{path}: fvc: enabled needs robot moves (robots: moves is false)")
     return FVCPlan(on=on, turbulence_um=float(_num(path, "fvc", "turbulence_um", doc.get("turbulence_um", 0.0), 0.0, 50.0)),
                    max_images=_num(path, "fvc", "max_images", doc.get("max_images", 2), 1, 10, integer=True),
                    target_p90_um=float(_num(path, "fvc", "target_p90_um", doc.get("target_p90_um", 30.0), 1.0, 1000.0)),
@@ -130,7 +130,7 @@ class RobotsPlan:
 
 @dataclasses.dataclass(frozen=True)
 class FVCPlan:
-    """The plan's ``fvc`` mapping (issue 14): ``on`` (default: when the robots move) -- after every
+    """The plan's ``fvc`` mapping (issue 14): ``enabled`` (``on`` here; default: when the robots move) -- after every
     unfold the simulated Fibre Viewing Camera images the fibres and the FVC node corrects them, at
     most ``max_images`` images (default 2: one correction) or until the 90th percentile offset is
     within ``target_p90_um`` (30); ``turbulence_um`` (dome turbulence, 2-D RMS, default 0),
