@@ -58,14 +58,15 @@ def test_no_memory_growth_over_a_whole_night(tmp_path):
     assert_night_exited_cleanly(res)
     assert not res["gaps"], res["gaps"]
     series = res["watch"]
-    assert set(series) == {"design", "pointing", "field", "robot", "guider", "camera", "positioners", "recorder"}, \
+    assert set(series) == {"design", "pointing", "field", "robot", "guider", "camera", "positioners", "fvc_camera", "fvc",
+                           "recorder"}, \
         sorted(series)
     updates = len(res["driver_summary"].status)
     print(f"\nRSS over the APO night at {RATE_HZ:.4g} Hz: {updates} updates, {wall:.0f} s wall, "
           f"sampled every {PERIOD_S:g} s")
     print(f"{'process':>9} {'start MB':>9} {'Q2 med':>8} {'Q4 med':>8} {'end MB':>8} {'peak MB':>8} {'growth':>8}")
     bad = []
-    for name in ("design", "pointing", "field", "robot", "guider", "camera", "positioners", "recorder"):
+    for name in ("design", "pointing", "field", "robot", "guider", "camera", "positioners", "fvc_camera", "fvc", "recorder"):
         mb = [v for _, v in series[name]]
         assert len(mb) >= 40, (name, len(mb))
         q = len(mb) // 4
