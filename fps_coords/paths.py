@@ -1051,3 +1051,27 @@ def plan_correction(model, start_alpha, start_beta, target_alpha, target_beta, *
     return PathPlan(time, alpha, beta, status, reason.astype(str), np.ones(n, bool), ta.copy(), tb.copy(), dur,
                     float(check.min_clearance), bool(check.clean), _time.perf_counter() - t0, 1, "correction",
                     dict(held=held))
+
+
+def concatenate(plans, direction=None):
+    """One :class:`PathPlan` of ``plans`` executed one after the other (each must start where the
+    previous ends, within 1e-9 deg): times offset, junction waypoints merged; ``duration`` and
+    ``plan_time`` summed, ``min_clearance`` the smallest, ``clean`` when all are; ``status`` /
+    ``reason`` / ``assigned`` / targets of the last plan; ``direction`` (default the last's)."""
+    plans = list(plans)
+    if not plans:
+        raise InputError("concatenate needs at least one plan")
+    t, a, b, offset = [plans[0].time], [plans[0].alpha], [plans[0].beta], plans[0].duration
+    for prev, p in zip(plans, plans[1:]):
+        if not (np.allclose(p.alpha[0], prev.alpha[-1], rtol=0, atol=1e-9)
+                and np.allclose(p.beta[0], prev.beta[-1], rtol=0, atol=1e-9)):
+            raise InputError("concatenate: a plan does not start where the previous one ends")
+        t.append(p.time[1:] + offset)
+        a.append(p.alpha[1:])
+        b.append(p.beta[1:])
+        offset += p.duration
+    last = plans[-1]
+    return PathPlan(np.concatenate(t), np.concatenate(a), np.concatenate(b), last.status, last.reason, last.assigned,
+                    last.target_alpha, last.target_beta, float(offset), min(p.min_clearance for p in plans),
+                    all(p.clean for p in plans), float(sum(p.plan_time for p in plans)),
+                    int(sum(p.attempts for p in plans)), direction or last.direction, dict(last.info))

@@ -132,3 +132,31 @@ def test_plan_correction_holds_a_robot_whose_straight_move_would_collide():
         pytest.fail("no robot's straight unfold collided")
     assert p.clean and p.status[r] == PathStatus.HELD and p.beta[-1, r] == 170.0
     assert "correction would collide with" in p.reason[r]
+
+
+@pytest.mark.parametrize("site,seed", [("APO", 26), ("LCO", 21)])
+def test_the_fold_after_a_correction_retraces_the_moves_and_the_fps_takes_it(site, seed):
+    """After the unfold and an FVC correction the fold is the correction reversed, then the unfold
+    reversed: it starts exactly where the robots were sent, is collision-free, ends at the fold,
+    and the simulated FPS executes it (a fold planned afresh left robots the reverse search could
+    not reach at the fold, so it started 118 deg from one: the LCO night's positioners refused it)."""
+    from fps_coords.paths import FOLD_ALPHA, FOLD_BETA
+
+    night = Night(site, seed)
+    measured, _ = night.image(0)
+    corr = night.correct(measured)
+    start_a, start_b = night.moves.alpha.copy(), night.moves.beta.copy()
+    if seed == 26:  # here a fold searched afresh (as after a restart: the moves unknown) misses 3 robots
+        legs, night.moves.legs = night.moves.legs, None
+        fresh = night.moves.fold()
+        assert not fresh.clean and fresh.info["start_mismatch"] == [787, 868, 1013]
+        assert np.array_equal(night.moves.alpha, start_a)  # a refused plan changes nothing
+        night.moves.legs = legs
+    fold = night.moves.fold()
+    assert fold.clean and fold.direction == "fold"
+    assert np.array_equal(fold.alpha[0], start_a) and np.array_equal(fold.beta[0], start_b)
+    assert np.allclose(fold.alpha[-1], FOLD_ALPHA, atol=1e-9) and np.allclose(fold.beta[-1], FOLD_BETA, atol=1e-9)
+    assert fold.duration == pytest.approx(night.unfold.duration + corr.duration)
+    assert (fold.status == PathStatus.REACHED).all()
+    night.execute(fold)  # the FPS refuses a trajectory that does not start where the robots are
+    assert night.moves.folded() and night.moves.fold() is None

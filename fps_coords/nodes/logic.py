@@ -808,7 +808,7 @@ class MoveLogic:
             raise InputError(f"broken robots {unknown} are not robots of this wok")
         self.alpha = np.full(len(ids), self.fold_alpha)
         self.beta = np.full(len(ids), self.fold_beta)
-        self.last = None  # (PathPlan of the last unfold, started from the fold?)
+        self.legs = None  # the moves since the last unfold from the fold (unfold, corrections), or None
         self.design_id = None  # design of the configuration the robots were last sent to
 
     def targets(self, status):
@@ -836,37 +836,43 @@ class MoveLogic:
                           fold_alpha=self.fold_alpha, fold_beta=self.fold_beta, broken=self.broken or None)
         if plan.clean:
             self.alpha, self.beta = plan.alpha[-1].copy(), plan.beta[-1].copy()
-            self.last = (plan, from_fold)
+            self.legs = [plan] if from_fold else None
             self.design_id = int(np.asarray(status["design_id"])[0]) if len(status["design_id"]) else -1
         return plan
 
     def fold(self):
-        """The fold of the current configuration (None when the robots are folded already): the
-        last unfold time-reversed when it started from the fold and the robots are where it
-        ended, else a plan of its own."""
-        from ..paths import plan_fold
+        """The fold of the current configuration (None when the robots are folded already): when
+        the robots came from the fold (an unfold, then FVC corrections) and are where the last of
+        those moves ended, those moves time-reversed in reverse order (each was verified, so their
+        reverse is collision-free and ends exactly at the fold); else a plan of its own. A plan that
+        does not start where the robots are (a robot the search could not reach from the fold)
+        is returned not clean (``info['start_mismatch']``): never to be published."""
+        import dataclasses
+
+        from ..paths import PathStatus, concatenate, plan_fold
 
         if self.folded():
             return None
         plan = None
-        if self.last is not None and self.last[1]:
-            end_a, end_b = self.last[0].alpha[-1], self.last[0].beta[-1]
-            if np.array_equal(end_a, self.alpha) and np.array_equal(end_b, self.beta):
-                plan = self.last[0].reversed()
+        if self.legs:
+            end = self.legs[-1]
+            if np.array_equal(end.alpha[-1], self.alpha) and np.array_equal(end.beta[-1], self.beta):
+                plan = concatenate([p.reversed() for p in reversed(self.legs)], direction="fold")
+                # the unfold's statuses say what it did; in its reverse every robot but a stuck one reaches the fold
+                stuck = np.asarray(self.legs[0].status) == PathStatus.STUCK
+                plan = dataclasses.replace(plan, status=np.where(stuck, PathStatus.STUCK,
+                                                                 PathStatus.REACHED).astype(np.int8),
+                                           reason=np.where(stuck, self.legs[0].reason, ""))
         if plan is None:
             plan = plan_fold(self.model, self.alpha, self.beta, fold_alpha=self.fold_alpha, fold_beta=self.fold_beta,
                              broken=self.broken or None)
-        else:  # the unfold's statuses say what it did; in its reverse every robot but a stuck one reaches the fold
-            import dataclasses
-
-            from ..paths import PathStatus
-
-            stuck = np.asarray(plan.status) == PathStatus.STUCK
-            plan = dataclasses.replace(plan, status=np.where(stuck, PathStatus.STUCK, PathStatus.REACHED).astype(np.int8),
-                                       reason=np.where(stuck, plan.reason, ""))
+            off = np.maximum(np.abs(plan.alpha[0] - self.alpha), np.abs(plan.beta[0] - self.beta))
+            if (off > 1e-6).any():
+                bad = self.positioner_id[off > 1e-6][:10].tolist()
+                plan = dataclasses.replace(plan, clean=False, info=dict(plan.info, start_mismatch=bad))
         if plan.clean:
             self.alpha, self.beta = plan.alpha[-1].copy(), plan.beta[-1].copy()
-            self.last = None
+            self.legs = None
         return plan
 
     def correct(self, start_alpha, start_beta, new_alpha, new_beta, tolerance_deg=1e-6):
@@ -901,6 +907,8 @@ class MoveLogic:
                                        reason=np.where(stuck, "broken: never moved", plan.reason))
         if plan.clean:
             self.alpha, self.beta = plan.alpha[-1].copy(), plan.beta[-1].copy()
+            if self.legs is not None:
+                self.legs.append(plan)
         return plan
 
     def records(self, plan, field_id, design_id, config_stamp_ns):

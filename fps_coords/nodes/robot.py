@@ -245,7 +245,10 @@ class RobotNode(FPSNode):
             response.success, response.message = True, "already folded: no move"
             return response
         if not plan.clean:
-            response.success, response.message = False, "the fold is not collision-free: NOT published"
+            bad = plan.info.get("start_mismatch")
+            response.success, response.message = False, (
+                f"the fold does not start where robots {bad} are: NOT published" if bad
+                else "the fold is not collision-free: NOT published")
             self.problem("trajectory", response.message, Level.ERROR, stamp_ns=t)
             return response
         self.publish_move(plan, t, self.field_of_config, design)
