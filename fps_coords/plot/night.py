@@ -13,6 +13,14 @@ the log names one) shaded alternately:
    guider fit, r * |s_ref / s_applied - 1| (s_ref the truth, else the measured scale)  ``placement_rms``, ``placement_max``
 4. reachable targets (robots on target) per robot-status update   ``reachable``, ``unreachable``, ``collision``
 
+A night with robot moves has, instead of the window shading, each field's timeline as coloured
+bands on every panel (gids ``phase_<name>``, their legend below the panels): slew, reconfiguration,
+FVC, acquisition, exposures, fold -- the phases of the night summary
+(:func:`fps_coords.sim.summary.field_timeline`, the ``timeline`` of each field of
+fps_coords.sim.summary.log_figures), so the bands and the summary's timeline table agree. Phases a
+few seconds long are narrower than a pixel on a whole night: they get a thin edge of their colour
+(``fps-plot night --field`` shows them to scale).
+
 :func:`night_series` gives the plotted arrays (so tests compare them with the input).
 """
 
@@ -20,13 +28,22 @@ import numpy as np
 
 from .wok import pyplot
 
+#: Band colour of each phase of a field's timeline (fps_coords.sim.summary.PHASES).
+PHASE_COLOURS = {"slew": "#c7c7c7", "reconfiguration": "#fdae6b", "fvc": "#f7b6d2", "acquisition": "#9ecae1",
+                 "exposures": "#e5f5e0", "fold": "#c49c94"}
+PHASE_LABELS = {"slew": "slew", "reconfiguration": "reconfiguration (unfold)", "fvc": "FVC (corrections)",
+                "acquisition": "acquisition", "exposures": "exposures (guiding)", "fold": "fold"}
+
 
 def _ppm(scale, base):
     return (np.asarray(scale, float) / base - 1.0) * 1e6
 
 
 def night_series(night, field_id=None):
-    """The arrays the night figure plots: {name: (x_hours, y)}, plus ``t0_ns`` and ``truth_note``.
+    """The arrays the night figure plots: {name: (x_hours, y)}, plus ``t0_ns``, ``truth_note`` and
+    ``phases``: the bands, [(field_id, phase name, h0, h1)] from each field's ``timeline`` in the
+    log's figures (the night summary's :func:`~fps_coords.sim.summary.field_timeline`); empty for a
+    night without robot moves (its timeline is only the exposures: the window shading shows it).
 
     ``field_id``: only that field's rows (the per-field plots of the report)."""
     t0 = night.start_ns
@@ -77,6 +94,12 @@ def night_series(night, field_id=None):
         out["placement_max"] = (hours(ts), max_r * frac * 1000.0)
     for k in ("reached", "unreachable", "collision"):
         out["reachable" if k == "reached" else k] = (hours(st["time_ns"][mt]), np.asarray(st[k], float)[mt])
+    out["phases"] = []
+    if night.figures is not None:
+        fs = [f for f in night.figures["summary"]["fields"] if not f["skipped"]]
+        if any(f.get("move_moved") for f in fs):
+            out["phases"] = [(f["field_id"], name, float(hours(a)), float(hours(b))) for f in fs
+                             if field_id is None or f["field_id"] == field_id for name, a, b in f.get("timeline", ())]
     return out
 
 
@@ -107,8 +130,14 @@ def draw_night(night, field_id=None, *, figsize=(12, 11), dpi=100):
     fig, axes = plt.subplots(4, 1, figsize=figsize, dpi=dpi, sharex=True)
     spans = _field_spans(night, field_id)
     for ax in axes:
-        for k, (f, h0, h1) in enumerate(spans):
-            ax.axvspan(h0, h1, color="#f0f0f0" if k % 2 else "#e4ecf7", zorder=0, linewidth=0)
+        if series["phases"]:
+            for f, name, h0, h1 in series["phases"]:
+                c = PHASE_COLOURS[name]
+                ax.axvspan(h0, h1, facecolor=c, edgecolor=c, linewidth=0 if name == "exposures" else 0.6, zorder=0,
+                           gid=f"phase_{name}")
+        else:
+            for k, (f, h0, h1) in enumerate(spans):
+                ax.axvspan(h0, h1, color="#f0f0f0" if k % 2 else "#e4ecf7", zorder=0, linewidth=0)
         ax.grid(True, linewidth=0.3, alpha=0.6)
     for f, h0, h1 in spans:
         axes[0].text((h0 + h1) / 2, 1.01, str(f), transform=axes[0].get_xaxis_transform(), ha="center", fontsize=7)
@@ -158,7 +187,17 @@ def draw_night(night, field_id=None, *, figsize=(12, 11), dpi=100):
     ax.legend(loc="center right", fontsize=7)
     what = f"field {field_id}" if field_id is not None else f"{len(night.field_ids())} fields"
     fig.suptitle(f"{night.site} night: {what}   ({night.path})", fontsize=10)
-    fig.tight_layout()
+    if series["phases"]:
+        from matplotlib.patches import Patch
+
+        names = [n for n in PHASE_COLOURS if any(p[1] == n for p in series["phases"])]
+        fig.legend(handles=[Patch(facecolor=PHASE_COLOURS[n], edgecolor="#7f7f7f", linewidth=0.4,
+                                  label=PHASE_LABELS[n]) for n in names],
+                   loc="lower center", fontsize=7, ncol=len(names) + 1, title=None, frameon=False,
+                   bbox_to_anchor=(0.5, 0.0))
+        fig.tight_layout(rect=(0, 0.025, 1, 1))
+    else:
+        fig.tight_layout()
     return fig
 
 
@@ -169,3 +208,14 @@ def find_line(fig, gid):
             if line.get_gid() == gid:
                 return line
     return None
+
+
+def phase_bands(fig):
+    """The phase bands drawn in the first panel of ``fig``: [(phase name, h0, h1)] in drawing order."""
+    out = []
+    for p in fig.axes[0].patches:
+        gid = p.get_gid() or ""
+        if gid.startswith("phase_"):
+            x0, x1 = sorted(float(v) for v in (p.get_x(), p.get_x() + p.get_width()))
+            out.append((gid[len("phase_"):], x0, x1))
+    return out

@@ -2,7 +2,9 @@
 field model, lost to collisions; guider scale error against the truth over time; fibre placement
 error caused by the scale error; the robot moves; the FVC loop of each field's configuration
 (images, blind and final RMS / p90 measured and true, dark fibres, fiducial fit, the loop's last
-action: :func:`fvc_figures`; read from the FVC topics, :func:`fvc_topics`, when fed them).
+action: :func:`fvc_figures`; read from the FVC topics, :func:`fvc_topics`, when fed them); the
+night's timeline (per field: slew, reconfiguration, FVC, acquisition, exposures, fold:
+:func:`field_timeline`).
 Streaming: feed it ``(topic, log_time_ns, publish_time_ns, msg)`` tuples -- exactly what
 :meth:`fps_coords.log.reader.LogReader.messages` yields, or what the night driver receives on
 the topics -- then call :meth:`NightSummary.finish`.
@@ -145,6 +147,7 @@ class NightSummary:
         fields, err_t, err_ppm = [], [], []
         sc_t = np.array(sorted(self.scale), dtype=np.int64)
         sc_v = np.array([self.scale[t][1] for t in sc_t]) if len(sc_t) else np.zeros(0)
+        prev_fold_end = None  # the end of the previous observed field's fold (None: no fold)
         for s in slots:
             if s.skipped:
                 fields.append(dict(name=s.field.name, field_id=s.field.field_id, skipped=True, reason=s.reason))
@@ -156,8 +159,19 @@ class NightSummary:
             sc = inwin(self.scale)
             placed = [self.status[t][1] for t in st]
             mv = field_moves(self.moves, fid, s.start_ns, s.end_ns)
+            mf = move_figures(mv)
+            fv = fvc_figures(field_images(self.fvc, fid, config_stamp_ns=mv["unfold"]["config_stamp_ns"]
+                                          if mv["unfold"] else None, before_ns=s.end_ns), mv)
             # a window the moves (the unfold and its FVC corrections) overran starts later
-            arrived = move_figures(mv)["arrived_ns"] if mv["unfold"] else s.start_ns
+            arrived = mf["arrived_ns"] if mv["unfold"] else s.start_ns
+            # the timeline: the slew starts at the previous field's fold end, else (the night's first
+            # field) at the field's first update (the driver's warm-up update)
+            since = prev_fold_end
+            if since is None and mv["unfold"]:
+                since = min((t for t, v in self.status.items() if v[0] == fid and t <= mv["unfold"]["stamp_ns"]),
+                            default=None)
+            phases = field_timeline(mv, s.start_ns, s.end_ns, sc, since_ns=since, fvc_images=fv["images"])
+            prev_fold_end = phases[-1][2] if phases[-1][0] == "fold" else None
             ticks = range(s.start_ns, s.end_ns, int(period_ns)) if period_ns else st
             gaps = [t for t in ticks if t not in self.command_stamps and t > arrived]
             # placement error: the scale used for the wok at t is the guider's last applied before t
@@ -189,10 +203,9 @@ class NightSummary:
                 scale_err_ppm_max_after=float(np.max(np.abs(e[min(len(e), 10):]))) if len(e) > 10 else float("nan"),
                 placement_um_max=max(place_um, default=float("nan")),
                 placement_um_rms=float(np.sqrt(np.mean(np.square(place_um)))) if place_um else float("nan"),
-                **{f"move_{k}": v for k, v in move_figures(mv).items()},
-                **{f"fvc_{k}": v for k, v in fvc_figures(field_images(
-                    self.fvc, fid, config_stamp_ns=mv["unfold"]["config_stamp_ns"] if mv["unfold"] else None,
-                    before_ns=s.end_ns), mv).items()}))
+                **{f"move_{k}": v for k, v in mf.items()},
+                **{f"fvc_{k}": v for k, v in fv.items()},
+                timeline=phases, **timeline_figures(phases)))
         err = np.array(err_ppm)
         conv = converged_after(err)
         return dict(fields=fields, observed=sum(not f["skipped"] for f in fields),
@@ -258,6 +271,89 @@ def move_figures(mv):
                 stuck=u["stuck"] if u else 0, clearance_mm=min(clear) if clear else nan,
                 arrived_ns=(corr[-1] if corr else u)["end_ns"] if u else None, moved=u is not None,
                 corrections=len(corr), correction_s=float(sum(m["duration"] for m in corr)))
+
+
+# --------------------------------------------------------------------------- the night's timeline
+#: The phases of a field, in order (:func:`field_timeline`; summary keys ``phase_<name>_s``).
+PHASES = ("slew", "reconfiguration", "fvc", "acquisition", "exposures", "fold")
+
+
+def field_timeline(mv, start_ns, end_ns, fit_ns=(), *, since_ns=None, fvc_images=0):
+    """The phases of one observed field on sim time: a list of ``(name, start_ns, end_ns)`` in
+    the order of :data:`PHASES`, each starting where the one before ended, so they tile the span
+    from ``since_ns`` (or the unfold's start) to the fold's end exactly. The one function behind
+    the summary's ``phase_<name>_s`` and timeline table and the night plot's phase bands.
+
+    ``mv``: the field's moves (:func:`field_moves`); ``start_ns``, ``end_ns``: its window;
+    ``fit_ns``: the stamps of its guider fits (/fps/guider/scale); ``since_ns``: the end of the
+    previous field's fold (the night's first field: its first update, the driver's warm-up
+    update); ``fvc_images``: the FVC images of its configuration (:func:`fvc_figures`).
+
+    * ``slew``: ``since_ns`` to the unfold's start (the lockstep driver plans the unfold on the
+      slew update, 1 ms after the previous fold's end, so the plan's overhead shows up in the
+      acquisition, not here);
+    * ``reconfiguration``: the unfold (kind MOVE_UNFOLD), its start to its end;
+    * ``fvc``: the end of the unfold to the robots' arrival (the end of the last FVC correction
+      move, ``move_arrived_ns``): the correction moves -- the FVC images and fits take no sim time
+      today (an image is stamped at the move's end and answered on the clock's reading). Only with
+      FVC images or correction moves;
+    * ``acquisition``: the arrival to the first guider fit stamped at or after the window's start
+      (or the arrival, when the moves overran the start). There is no separate acquisition step yet:
+      this is the wait for the window (and its first fit); the arrival when there is no fit;
+    * ``exposures``: that first fit (the window's start, or the first tick after the arrival when
+      the moves overran it) to the fold's start (the window's end without a fold). The lockstep
+      driver folds at the window's last tick, one boresight period before the window's end: the
+      exposures end there, so the last period of the window is the fold's;
+    * ``fold``: the fold (kind MOVE_FOLD), its start to its end.
+
+    A field without an unfold (a night without moves) has only ``exposures``: its window. A
+    boundary earlier than the one before it (never in a lockstep night) is moved up to it: a
+    phase is never negative."""
+    u, f = mv["unfold"], mv["fold"]
+    if u is None:
+        return [("exposures", int(start_ns), int(end_ns))]
+    arrived = move_figures(mv)["arrived_ns"]
+    fits = sorted(t for t in fit_ns if t >= max(start_ns, arrived))
+    begin = u["stamp_ns"] if since_ns is None else min(int(since_ns), u["stamp_ns"])
+    marks = [("slew", u["stamp_ns"]), ("reconfiguration", u["end_ns"])]
+    if fvc_images or mv.get("corrections"):
+        marks.append(("fvc", arrived))
+    marks += [("acquisition", fits[0] if fits else max(int(start_ns), arrived)),
+              ("exposures", f["stamp_ns"] if f is not None else int(end_ns))]
+    if f is not None:
+        marks.append(("fold", f["end_ns"]))
+    out, t0 = [], begin
+    for name, t1 in marks:
+        t1 = max(int(t1), t0)
+        out.append((name, t0, t1))
+        t0 = t1
+    return out
+
+
+def timeline_figures(phases):
+    """``phase_<name>_s`` (sim seconds) of each of :data:`PHASES` from :func:`field_timeline`'s
+    phases; NaN for a phase that did not happen."""
+    got = {name: (t1 - t0) / 1e9 for name, t0, t1 in phases}
+    return {f"phase_{k}_s": float(got.get(k, float("nan"))) for k in PHASES}
+
+
+def timeline_table(summary):
+    """The timeline lines of the summary (none when no field moved): per field the sim seconds of
+    each phase (:func:`field_timeline`) and their sum ('-': the phase did not happen)."""
+    shown = [f for f in summary["fields"] if not f["skipped"] and f.get("move_moved")]
+    if not shown:
+        return []
+    heads = ("slew s", "reconf s", "FVC s", "acq s", "exp s", "fold s")
+    lines = [f"{'timeline':>8} {'id':>6} " + " ".join(f"{h:>8}" for h in heads) + f" {'total s':>8}"]
+    for f in shown:
+        v = [f[f"phase_{k}_s"] for k in PHASES]
+        cells = " ".join(f"{x:>8.3f}" if np.isfinite(x) else f"{'-':>8}" for x in v)
+        total = (f["timeline"][-1][2] - f["timeline"][0][1]) / 1e9 if f.get("timeline") else float("nan")
+        lines.append(f"{f['name']:>8} {f['field_id']:>6} {cells} {total:>8.3f}")
+    lines.append("timeline: sim seconds per phase, from the previous fold's end (the first field: its first "
+                 "update) to this fold's end; acquisition = the robots' arrival to the window's first guider fit "
+                 "(no separate acquisition step yet); the FVC images take no sim time")
+    return lines
 
 
 # --------------------------------------------------------------------------- FVC figures
@@ -485,6 +581,7 @@ def format_summary(summary, plan, wall_s=None):
                          f"{iso(f['move_arrived_ns'])[11:19]:>8}" + (f"  (window started {late / 1e9:.0f} s late)"
                                                                     if late > 0 else ""))
     lines += fvc_table(summary)
+    lines += timeline_table(summary)
     for f in summary["fields"]:
         if not f["skipped"] and f["no_command"]:
             from .plan import iso
