@@ -68,8 +68,10 @@ def test_compare_reproduces_recorded_commands(night):
     # --live: through freshly started field and robot node processes
     result = compare(night, 1e-9)
     assert result.ok, result.lines()
-    # every command whose boresight is in the log (the first may predate the recorder's latched boresight)
-    assert result.n_commands >= counts[ROBOT_COMMANDS.name] - 1 and len(result.per_robot) == 500
+    # every command whose boresight is in the log: the same ones the offline compare judged (the first
+    # may predate the recorder's latched boresight; under load a CI run's recorder matched the 5 Hz
+    # pointing node two boresights late, and a fixed "- 1" failed there)
+    assert result.n_commands == off.n_commands and off.early <= 3 and len(result.per_robot) == 500
     assert result.max_deg <= 1e-9
 
 
