@@ -130,7 +130,6 @@ class FVCLoop:
         mx, my = m.measured_xy[:, 0], m.measured_xy[:, 1]
         tx = np.zeros(len(mx))
         ty = np.zeros(len(mx))
-        turb = None
         if self.remove_turbulence:
             used = m.fiducial_used
             turb = fvc.remove_turbulence(mx, my, m.fiducial_measured_xy[used], self.fiducial_xy[used])
@@ -161,17 +160,16 @@ class FVCLoop:
             new_beta=np.where(move, corr.beta, c["commanded_beta"]), flags=corr.flags.astype(np.uint32),
             assigned=c["assigned"].astype(np.uint8), correct=move.astype(np.uint8), turbulence_x_um=tx,
             turbulence_y_um=ty, **{k: np.full(len(mx), v) for k, v in lin.items()})
-        turb_rms = 0.0 if turb is None else float(np.sqrt(np.nanmean(tx ** 2 + ty ** 2)))
-        fit = self._fit_row(m, off, int(move.sum()), lin, action, time.perf_counter() - t0, "", turb_rms=turb_rms,
-                            n_assigned=int(c["assigned"].sum()))
+        turb_rms = float(np.sqrt(np.mean(tx ** 2 + ty ** 2)))  # 0 when not removed
+        fit = self._fit_row(m, off, int(move.sum()), lin, action, time.perf_counter() - t0, "", turb_rms=turb_rms)
         return measured, fit
 
-    def _fit_row(self, m, off, n_corrected, lin, action, seconds, why, turb_rms=0.0, n_assigned=None):
+    def _fit_row(self, m, off, n_corrected, lin, action, seconds, why, turb_rms=0.0):
         nan = float("nan")
         row = dict(action=action, scale=nan, rotation=nan, reflected=0, translation_x=nan, translation_y=nan,
                    **{f"zb_{k}": nan for k in FIT_TERMS}, fiducial_rms_um=nan, n_fiducials=0, n_centroids=0,
                    n_matched=0, n_dark=0, n_ambiguous=0, n_spurious=0,
-                   n_assigned=int(self.config["assigned"].sum()) if n_assigned is None else n_assigned,
+                   n_assigned=int(self.config["assigned"].sum()),
                    rms_um=nan, p90_um=nan, max_um=nan, n_corrected=0, turbulence_rms_um=turb_rms, compute_s=seconds,
                    **lin)
         row["why"] = why

@@ -781,10 +781,6 @@ class Watchdog:
         return None
 
 
-#: ROBOT_MOVES ``unfold`` code of each PathPlan direction.
-MOVE_KINDS = {"unfold": int(MoveKind.UNFOLD), "fold": int(MoveKind.FOLD), "correction": int(MoveKind.CORRECTION)}
-
-
 class MoveLogic:
     """The robot node's moves: the collision-free trajectory from where the robots are to a new
     configuration, and the fold after it (:mod:`fps_coords.paths`).
@@ -893,11 +889,11 @@ class MoveLogic:
             raise InputError(f"the correction was computed for robot {int(self.positioner_id[r])} at "
                              f"({sa[r]:.4f}, {sb[r]:.4f}) deg, but it was sent to ({self.alpha[r]:.4f}, "
                              f"{self.beta[r]:.4f}) deg: an image of another configuration")
-        brk = np.isin(self.positioner_id, self.broken) & ((na != sa) | (nb != sb))
+        stuck = np.isin(self.positioner_id, self.broken)
+        brk = stuck & ((na != sa) | (nb != sb))
         if brk.any():
             raise InputError(f"the correction moves broken robots {self.positioner_id[brk][:10].tolist()}")
         plan = plan_correction(self.model, self.alpha, self.beta, na, nb)
-        stuck = np.isin(self.positioner_id, self.broken)
         if stuck.any():  # a broken robot is reported as such in every move record
             import dataclasses
 
@@ -916,7 +912,7 @@ class MoveLogic:
         n = len(self.positioner_id)
         full = lambda v, dt: np.full(n, v, dt)  # noqa: E731
         return dict(field_id=full(field_id, np.int32), positioner_id=self.positioner_id.astype(np.int32),
-                    status=np.asarray(plan.status, np.uint8), unfold=full(MOVE_KINDS[plan.direction], np.uint8),
+                    status=np.asarray(plan.status, np.uint8), unfold=full(MoveKind[plan.direction.upper()], np.uint8),
                     target_alpha=np.asarray(plan.alpha[-1], float), target_beta=np.asarray(plan.beta[-1], float),
                     duration=full(plan.duration, float), min_clearance=full(plan.min_clearance, float),
                     plan_time=full(plan.plan_time, float), design_id=full(design_id, np.int32),

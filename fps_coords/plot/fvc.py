@@ -268,6 +268,7 @@ def _draw_panel(ax, inst, im, mm_per_um, key_um, previous=None):
 
     from ..fvc import CorrectionFlag
     from .scene import gfa_outlines
+    from .wok import frame_wok
 
     gid, outline = gfa_outlines(inst)
     for g_, o in zip(gid, outline):
@@ -338,10 +339,7 @@ def _draw_panel(ax, inst, im, mm_per_um, key_um, previous=None):
     key = ax.quiverkey(q, 0.80, 0.035, key_um, f"{key_um:g} um", labelpos="E", coordinates="axes",
                        fontproperties=dict(size=8))
     key.set_gid("scale_key")
-    lim = float(np.nanmax(np.abs(allp))) + 25.0 if len(allp) else 350.0
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
+    frame_wok(ax, allp)
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_title(_panel_title(im, mm_per_um), fontsize=8)

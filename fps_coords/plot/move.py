@@ -264,6 +264,7 @@ class _Panel:
         from matplotlib.lines import Line2D
 
         from .scene import gfa_outlines, robot_geometry
+        from .wok import frame_wok
 
         self.ax, self.inst, self.move = ax, inst, move
         known = np.isin(move.positioner_id, inst.robots.positioner_id)
@@ -296,11 +297,7 @@ class _Panel:
         fid = np.asarray(inst.fiducials.xy, float)
         ax.scatter(fid[:, 0], fid[:, 1], s=2, c="k", marker="s", gid="fiducials", zorder=2, linewidths=0)
         pts = [outline.reshape(-1, 2), g.alpha_axis, fid]
-        allp = np.concatenate([p for p in pts if len(p)])
-        lim = float(np.nanmax(np.abs(allp))) + 25.0 if len(allp) else 350.0
-        ax.set_xlim(-lim, lim)
-        ax.set_ylim(-lim, lim)
-        ax.set_aspect("equal")
+        frame_wok(ax, np.concatenate([p for p in pts if len(p)]))
         ax.set_xticks([])
         ax.set_yticks([])
         self.source = None

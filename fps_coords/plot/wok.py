@@ -53,6 +53,16 @@ def pyplot():
     return plt
 
 
+def frame_wok(ax, points, *, margin=25.0, default=350.0):
+    """Square, equal-aspect wok limits around ``points`` ((N, 2) mm, NaN ignored): +-(largest |coordinate|
+    + ``margin``) mm, +-``default`` mm without points. Returns the half width (mm)."""
+    lim = float(np.nanmax(np.abs(points))) + margin if len(points) else default
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    return lim
+
+
 def _title(scene):
     from ..times import jd_to_iso, unix_ns_to_jd
 
@@ -123,11 +133,7 @@ def draw_wok(scene, ax=None, *, figsize=(13.5, 10.5), dpi=100, legend=True):
                     (ROBOT_UNREACHABLE, "robot with unreachable target"), (ROBOT_COLLISION, "robot folded (collision)")):
         ax.plot([], [], color=ROBOT_COLOURS[s], linewidth=1.5, label=f"{name} ({int((scene.robot_state == s).sum())})")
     pts = [scene.gfa_outline.reshape(-1, 2), g.alpha_axis, scene.fiducials]
-    allp = np.concatenate([p for p in pts if len(p)])
-    lim = float(np.nanmax(np.abs(allp))) + 25.0 if len(allp) else 350.0
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
+    lim = frame_wok(ax, np.concatenate([p for p in pts if len(p)]))
     ax.set_xlabel("wok x (mm)  +x \u2192")
     ax.set_ylabel("wok y (mm)  +y \u2192")
     ax.annotate("", xy=(-lim + 45, -lim + 10), xytext=(-lim + 10, -lim + 10),
