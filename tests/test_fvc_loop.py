@@ -103,6 +103,15 @@ def test_max_images_and_a_failed_fit():
     night2 = Night("APO", 15)
     measured, fit = night2.loop.image(np.random.default_rng(0).uniform(0, 6000, (40, 2)))  # not this wok
     assert measured is None and fit["action"] == FVC_FAILED and fit["why"]
+    # a later image that fits neither through the previous fit nor through the design: FAILED too
+    # (it raised FVCFitError, and the FVC node published no fit for the driver to wait on)
+    night3 = Night("APO", 17)
+    measured, fit = night3.image(0)
+    assert fit["action"] == FVC_CORRECT and night3.loop.last_transform is not None
+    night3.correct(measured)
+    measured, fit = night3.loop.image(np.random.default_rng(1).uniform(0, 6000, (40, 2)))
+    assert measured is None and fit["action"] == FVC_FAILED and fit["iteration"] == 1 and "fiducials" in fit["why"]
+    assert night3.loop.expects(night3.loop.config["move_stamp_ns"]) is not None  # the loop has finished
 
 
 def test_a_correction_for_another_configuration_is_refused():

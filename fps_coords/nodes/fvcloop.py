@@ -116,16 +116,18 @@ class FVCLoop:
         lin = self.lineage()
         n_img = c["iteration"] + 1
         c["iteration"] = n_img
-        guess = self.last_transform if self.last_transform is not None else self.guess
-        try:
-            m = fvc.measure(centroids, self.fiducial_xy, c["expected_xy"], guess=guess,
-                            positioner_id=self.positioner_id)
-        except fvc.FVCFitError as exc:
-            if self.last_transform is None:
-                c["finished"] = True
-                return None, self._fit_row(None, None, None, lin, FVC_FAILED, time.perf_counter() - t0, str(exc))
-            m = fvc.measure(centroids, self.fiducial_xy, c["expected_xy"], guess=self.guess,
-                            positioner_id=self.positioner_id)  # the previous fit misled: start again from the design
+        # the previous image's fit, then (if that misled) the camera as designed
+        guesses = [g for g in (self.last_transform, self.guess) if g is not None]
+        for guess in guesses:
+            try:
+                m = fvc.measure(centroids, self.fiducial_xy, c["expected_xy"], guess=guess,
+                                positioner_id=self.positioner_id)
+                break
+            except fvc.FVCFitError as exc:
+                why = str(exc)
+        else:
+            c["finished"] = True
+            return None, self._fit_row(None, None, None, lin, FVC_FAILED, time.perf_counter() - t0, why)
         self.last_transform = m.transform
         mx, my = m.measured_xy[:, 0], m.measured_xy[:, 1]
         tx = np.zeros(len(mx))
