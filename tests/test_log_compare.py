@@ -17,6 +17,7 @@ from fps_coords.log.compare import compare, compare_offline  # noqa: E402
 from fps_coords.log.reader import LogReader  # noqa: E402
 from fps_coords.log.writer import LogWriter  # noqa: E402
 from fps_coords.times import jd_to_unix_ns, utc_jd  # noqa: E402
+from fps_msgs_py.stamps import stamp_to_ns  # noqa: E402
 from fps_msgs_py.topics import BORESIGHT, ROBOT_COMMANDS, WOK_TARGETS  # noqa: E402
 from launch_scripts.launch_suite import child_environment, launch  # noqa: E402
 
@@ -39,9 +40,15 @@ def night(tmp_path_factory):
         # no new updates, then every wok table answered before the rest stops: a node still busy
         # under load at shutdown would otherwise leave the log's last updates without a command
         codes["pointing"] = suite.stop("pointing")
-        designed = lambda: sum(int(BORESIGHT.from_msg(m)[0]["design_id"]) >= 0 for m in probe.msgs[BORESIGHT.name])  # noqa: E731
-        probe.spin_until(lambda: len(probe.msgs[ROBOT_COMMANDS.name]) >= len(probe.msgs[WOK_TARGETS.name]) >= designed(),
-                         30, "a wok table for every boresight of the design and a robot command for each")
+        # (not a wok table for *every* boresight of the design: one that arrives before the design's
+        # targets is superseded by the next one while the field node waits for them -- a CI run
+        # waited 30 s for a wok table that is never made)
+        stamps = lambda name: {stamp_to_ns(m.header.stamp) for m in probe.msgs[name]}  # noqa: E731
+        last = lambda: max((stamp_to_ns(m.header.stamp) for m in probe.msgs[BORESIGHT.name]  # noqa: E731
+                            if int(BORESIGHT.from_msg(m)[0]["design_id"]) >= 0), default=None)
+        probe.spin_until(lambda: last() is not None and last() in stamps(WOK_TARGETS.name)
+                         and stamps(WOK_TARGETS.name) <= stamps(ROBOT_COMMANDS.name),
+                         30, "a wok table for the last boresight of the design and a robot command for every wok table")
     finally:
         codes.update(suite.shutdown())
         code, err = stop(rec)
